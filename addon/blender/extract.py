@@ -18,7 +18,7 @@ import numpy as np
 
 from ..core.camera import Camera, orthonormal_frame
 from ..core.errors import GILayersError, SceneError
-from ..core.scene import MeshArrays, SceneArrays, build_mesh
+from ..core.scene import AREA_SHAPES, LIGHT_TYPES, InstanceShading, Lights, MeshArrays, SceneArrays, build_mesh
 
 GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
 NO_SURFACE_TYPES = {"CURVES", "POINTCLOUD", "VOLUME", "GREASEPENCIL", "GPENCIL"}
@@ -90,12 +90,15 @@ def camera_from_scene(scene, camera_object) -> Camera:
     )
 
 
-def arrays_from_depsgraph(depsgraph, view_layer_name: str) -> SceneArrays:
-    """Walk the evaluated instances once; each unique geometry is read once."""
+def arrays_from_depsgraph(depsgraph, view_layer_name: str, camera: Camera | None = None) -> SceneArrays:
+    """Walk the evaluated instances once; each unique geometry is read once.
+
+    ``camera`` replaces the scene's camera as the view frame (a bake needs none)."""
     scene = depsgraph.scene
-    if scene.camera is None:
-        raise SceneError(f"scene {scene.name!r} has no active camera")
-    camera = camera_from_scene(scene, scene.camera.evaluated_get(depsgraph))
+    if camera is None:
+        if scene.camera is None:
+            raise SceneError(f"scene {scene.name!r} has no active camera")
+        camera = camera_from_scene(scene, scene.camera.evaluated_get(depsgraph))
     world_to_camera = camera.world_to_camera()
 
     meshes: list[MeshArrays] = []
@@ -103,6 +106,7 @@ def arrays_from_depsgraph(depsgraph, view_layer_name: str) -> SceneArrays:
     instance_mesh: list[int] = []
     matrices: list[np.ndarray] = []
     names: list[str] = []
+    terminator_offsets: list[float] = []
     unsupported: dict[str, int] = {}
     degenerate_only = 0  # zero-area triangles of meshes that had nothing else
     for inst in depsgraph.object_instances:
@@ -129,6 +133,7 @@ def arrays_from_depsgraph(depsgraph, view_layer_name: str) -> SceneArrays:
         instance_mesh.append(index)
         matrices.append(np.array(inst.matrix_world, dtype=np.float64))
         names.append(ob.name)
+        terminator_offsets.append(getattr(ob, "shadow_terminator_geometry_offset", 0.1))
 
     to_camera = world_to_camera @ np.array(matrices).reshape(-1, 4, 4) if matrices else np.zeros((0, 4, 4))
     notes = {"objects_without_surfaces": unsupported} if unsupported else {}
@@ -143,6 +148,7 @@ def arrays_from_depsgraph(depsgraph, view_layer_name: str) -> SceneArrays:
         view_layer=view_layer_name,
         ao_distance=scene.world.light_settings.distance if scene.world else SceneArrays.ao_distance,
         notes=notes,
+        instance_terminator_offset=np.array(terminator_offsets, dtype=np.float32),
     )
 
 
@@ -161,6 +167,8 @@ def _read_geometry(ob) -> MeshArrays:
 @dataclass
 class _Request:
     view_layer: str
+    camera: Camera | None = None
+    visit: object = None  # callable(depsgraph), run on the same render-mode evaluation
     result: SceneArrays | None = None
     error: BaseException | None = None
 
@@ -179,7 +187,10 @@ class ExtractionEngine(bpy.types.RenderEngine):
         if request is None:
             return
         try:
-            request.result = arrays_from_depsgraph(depsgraph, request.view_layer)
+            request.result = arrays_from_depsgraph(depsgraph, request.view_layer, request.camera)
+            add_lights_and_shading(depsgraph, request.result)
+            if request.visit is not None:
+                request.visit(depsgraph)
         except BaseException as exc:  # re-raised in extract() outside Blender's render job
             request.error = exc
 
@@ -194,18 +205,25 @@ def register() -> None:
 def unregister() -> None:
     if getattr(ExtractionEngine, "is_registered", False):
         bpy.utils.unregister_class(ExtractionEngine)
+    # Disabling the add-on must not leave one exit callback behind per enable.
+    atexit.unregister(unregister)
 
 
-def extract(scene=None, view_layer=None) -> SceneArrays:
-    """Scene arrays of ``scene`` (default: the context's) at its current frame."""
+def extract(scene=None, view_layer=None, camera: Camera | None = None, visit=None) -> SceneArrays:
+    """Scene arrays of ``scene`` (default: the context's) at its current frame.
+
+    ``camera``: a view frame to use instead of the scene's camera (bakes, which need
+    none); ``visit(depsgraph)``: called on the same render-mode evaluation, so extra
+    reads (a bake's UVs) see exactly the geometry the arrays hold."""
     scene = scene or bpy.context.scene
     if view_layer is None:
         view_layer = bpy.context.view_layer if scene == bpy.context.scene else scene.view_layers[0]
-    if scene.camera is None:
-        raise SceneError(f"scene {scene.name!r} has no active camera")
-    camera_from_scene(scene, scene.camera)  # refuse a panoramic camera before evaluating anything
+    if camera is None:
+        if scene.camera is None:
+            raise SceneError(f"scene {scene.name!r} has no active camera")
+        camera_from_scene(scene, scene.camera)  # refuse a panoramic camera before evaluating anything
     register()
-    request = _Request(view_layer=view_layer.name)
+    request = _Request(view_layer=view_layer.name, camera=camera, visit=visit)
     previous_engine = scene.render.engine
     ExtractionEngine.request = request
     try:
@@ -221,3 +239,170 @@ def extract(scene=None, view_layer=None) -> SceneArrays:
     if request.result is None:
         raise GILayersError(f"Blender did not evaluate view layer {view_layer.name!r} (is it disabled for rendering?)")
     return request.result
+
+
+# -- lights, materials and world (for the ray-traced shadow and reflection layers) -------
+# Kept apart from the geometry walk above: lights and shading are few and small, read
+# after the geometry from the same render depsgraph.
+
+DEFAULT_SHADING = ((0.8, 0.8, 0.8), (0.0, 0.0, 0.0), 0.0)  # Cycles' default surface: grey diffuse
+GLASS_TRANSMISSION = 0.5  # a Principled BSDF at or above this transmission counts as glass
+
+
+def add_lights_and_shading(depsgraph, arrays: SceneArrays) -> None:
+    """Fill ``arrays.lights``, ``instance_shading`` and ``world_color`` from ``depsgraph``."""
+    arrays.lights = lights_from_depsgraph(depsgraph, arrays.camera.world_to_camera())
+    arrays.instance_shading = shading_of_instances(depsgraph, arrays.instance_names)
+    arrays.world_color = world_color(depsgraph.scene.world)
+
+
+def lights_from_depsgraph(depsgraph, world_to_camera: np.ndarray) -> Lights:
+    """Every light the render sees, instanced ones included, camera-relative in float64.
+
+    The per-light reads are a short loop (scenes have few lights); the transforms are
+    one batched matrix product, as the instances'.
+    """
+    rows, matrices = [], []
+    for inst in depsgraph.object_instances:
+        ob = inst.object
+        if ob.type != "LIGHT" or not inst.show_self:
+            continue
+        light = ob.data
+        color = np.array(light.color, np.float64)
+        if getattr(light, "use_temperature", False):
+            color = color * np.array(light.temperature_color, np.float64)
+        power = float(light.energy) * 2.0 ** float(getattr(light, "exposure", 0.0))
+        rows.append({
+            "name": ob.name,
+            "kind": LIGHT_TYPES.index(light.type),
+            "color": color * power,
+            "radius": float(getattr(light, "shadow_soft_size", 0.0)) if light.type in ("POINT", "SPOT") else 0.0,
+            "angle": float(light.angle) if light.type == "SUN" else 0.0,
+            "spot_size": float(light.spot_size) if light.type == "SPOT" else np.pi,
+            "spot_blend": float(light.spot_blend) if light.type == "SPOT" else 0.0,
+            "shape": AREA_SHAPES.index(light.shape) if light.type == "AREA" else 0,
+            "size": (float(light.size), float(light.size_y)) if light.type == "AREA" else (0.0, 0.0),
+            "cast_shadow": bool(light.use_shadow),
+            "soft_falloff": bool(getattr(light, "use_soft_falloff", True)),
+            "normalize": bool(getattr(light, "normalize", True)),
+        })
+        matrices.append(np.array(inst.matrix_world, dtype=np.float64))
+    if not rows:
+        return Lights.empty()
+    m = world_to_camera @ np.array(matrices)
+    axis_u, axis_v, axis_z = m[:, :3, 0], m[:, :3, 1], m[:, :3, 2]
+    scale_u, scale_v = np.linalg.norm(axis_u, axis=1), np.linalg.norm(axis_v, axis=1)
+    size = np.array([r["size"] for r in rows]) * np.stack([scale_u, scale_v], axis=1)  # Cycles scales area lights
+    safe = lambda v: v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
+    column = lambda key: [r[key] for r in rows]
+    return Lights(
+        kind=column("kind"), position=m[:, :3, 3], direction=safe(-axis_z), axis_u=safe(axis_u), axis_v=safe(axis_v),
+        color=column("color"), radius=column("radius"), angle=column("angle"), spot_size=column("spot_size"),
+        spot_blend=column("spot_blend"), shape=column("shape"), size=size, cast_shadow=column("cast_shadow"),
+        soft_falloff=column("soft_falloff"), normalize=column("normalize"), names=column("name"),
+    )
+
+
+def shading_of_instances(depsgraph, instance_names: list[str]) -> InstanceShading:
+    """Albedo, emission and glass IOR of each instance's object, from its first material."""
+    by_name: dict[str, tuple] = {}
+    for name in dict.fromkeys(instance_names):
+        ob = bpy.data.objects.get(name)
+        material = None
+        if ob is not None:
+            ob = ob.evaluated_get(depsgraph)
+            slots = [slot.material for slot in ob.material_slots if slot.material is not None]
+            material = slots[0] if slots else None
+        by_name[name] = material_shading(material)
+    table = [by_name[name] for name in instance_names]
+    return InstanceShading(
+        albedo=np.array([t[0] for t in table], np.float32).reshape(-1, 3),
+        emission=np.array([t[1] for t in table], np.float32).reshape(-1, 3),
+        glass_ior=np.array([t[2] for t in table], np.float32).reshape(-1),
+    )
+
+
+def _uses_nodes(id_block) -> bool:
+    """Blender 5 always renders node trees (``use_nodes`` is deprecated); 4.5 asks."""
+    return bpy.app.version >= (5, 0, 0) or bool(id_block.use_nodes)
+
+
+def _output_socket(tree, output_type: str):
+    outputs = [n for n in tree.nodes if n.type == output_type]
+    active = [n for n in outputs if getattr(n, "is_active_output", False)] or outputs
+    return active[0].inputs[0] if active else None
+
+
+def material_shading(material) -> tuple:
+    """(albedo, emission, glass IOR or 0) of a material's surface shader, from the
+    unlinked values of its nodes (a texture-driven colour reads as its default)."""
+    if material is None:
+        return DEFAULT_SHADING
+    tree = material.node_tree if _uses_nodes(material) else None
+    if tree is None:
+        return tuple(material.diffuse_color[:3]), (0.0, 0.0, 0.0), 0.0
+    socket = _output_socket(tree, "OUTPUT_MATERIAL")
+    if socket is None or not socket.is_linked:
+        return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0  # Cycles renders an empty surface black
+    return _shader_shading(socket.links[0].from_node, 0)
+
+
+def _value(node, *names, default=0.0):
+    for name in names:
+        socket = node.inputs.get(name)
+        if socket is not None:
+            v = socket.default_value
+            return tuple(v[:3]) if hasattr(v, "__len__") else float(v)
+    return default
+
+
+def _shader_shading(node, depth: int) -> tuple:
+    black = (0.0, 0.0, 0.0)
+    if depth > 16:
+        return black, black, 0.0
+    kind = node.type
+    if kind == "BSDF_PRINCIPLED":
+        base = np.array(_value(node, "Base Color", default=(0.8, 0.8, 0.8)))
+        metallic = _value(node, "Metallic")
+        strength = _value(node, "Emission Strength", default=1.0)
+        emission = np.array(_value(node, "Emission Color", "Emission", default=black)) * strength
+        transmission = _value(node, "Transmission Weight", "Transmission")
+        glass = transmission >= GLASS_TRANSMISSION
+        albedo = base * (1.0 - metallic) * (0.0 if glass else 1.0 - transmission)
+        return tuple(albedo), tuple(emission), _value(node, "IOR", default=1.5) if glass else 0.0
+    if kind == "BSDF_DIFFUSE":
+        return _value(node, "Color", default=(0.8, 0.8, 0.8)), black, 0.0
+    if kind == "EMISSION":
+        return black, tuple(np.array(_value(node, "Color", default=(1.0, 1.0, 1.0))) * _value(node, "Strength", default=1.0)), 0.0
+    if kind == "BSDF_GLASS":
+        return black, black, _value(node, "IOR", default=1.5)
+    if kind in ("ADD_SHADER", "MIX_SHADER"):
+        shaders = [s for s in node.inputs if s.type == "SHADER"]
+        parts = [_shader_shading(s.links[0].from_node, depth + 1) if s.is_linked else (black, black, 0.0) for s in shaders]
+        if kind == "ADD_SHADER":
+            weights = [1.0, 1.0]
+        else:
+            fac = node.inputs[0]
+            f = 0.5 if fac.is_linked else float(fac.default_value)
+            weights = [1.0 - f, f]
+        albedo = sum(w * np.array(p[0]) for w, p in zip(weights, parts))
+        emission = sum(w * np.array(p[1]) for w, p in zip(weights, parts))
+        glass = [p[2] for w, p in zip(weights, parts) if p[2] > 0 and w >= 0.5]
+        return tuple(albedo), tuple(emission), glass[0] if glass else 0.0
+    return black, black, 0.0  # glossy, translucent, ...: no diffuse colour of their own
+
+
+def world_color(world) -> tuple:
+    """The world's uniform background colour (Background node colour x strength)."""
+    if world is None:
+        return (0.0, 0.0, 0.0)
+    tree = world.node_tree if _uses_nodes(world) else None
+    socket = _output_socket(tree, "OUTPUT_WORLD") if tree is not None else None
+    if socket is None:
+        return tuple(world.color[:3])
+    if not socket.is_linked:
+        return (0.0, 0.0, 0.0)
+    node = socket.links[0].from_node
+    if node.type == "BACKGROUND":
+        return tuple(np.array(_value(node, "Color", default=(0.0, 0.0, 0.0))) * _value(node, "Strength", default=1.0))
+    return (0.0, 0.0, 0.0)

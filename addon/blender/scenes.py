@@ -333,7 +333,21 @@ def thin_plates():
     return scene
 
 
-AO_SCENES = ("corner_room", "stairs_columns", "scanned", "instance_field", "thin_plates")
+def smooth_lowpoly():
+    """Low-poly smooth-shaded meshes, where Cycles' shadow terminator offset matters:
+    instanced Suzannes (500 faces each) and a 12-segment sphere on a floor."""
+    scene = empty_file()
+    _ao_world(scene, 0.6)
+    link(scene, "Floor", grid_mesh("Floor", 1, 1, (12, 12)))
+    suzanne = instance_source(primitive("monkey", "Suzanne", smooth=True), "Suzanne")
+    for i, (x, y, turn) in enumerate([(-1.6, 0.4, 0.3), (0.0, 1.2, -0.5), (1.5, 0.2, 0.9), (0.2, -0.9, 2.0)]):
+        instance_of(scene, f"Suzanne{i}", suzanne, (x, y, 0.5), (0.6, 0.0, turn), (0.8, 0.8, 0.8))
+    primitive("uv_sphere", "LowSphere", smooth=True, segments=12, ring_count=6, radius=0.45, location=(-0.3, -2.0, 0.45))
+    add_camera(scene, (3.8, -5.2, 3.0), (0.0, 0.0, 0.4), lens=32)
+    return scene
+
+
+AO_SCENES = ("corner_room", "stairs_columns", "scanned", "instance_field", "thin_plates", "smooth_lowpoly")
 
 
 SCENES = {
@@ -347,6 +361,7 @@ SCENES = {
     "scanned": scanned,
     "instance_field": instance_field,
     "thin_plates": thin_plates,
+    "smooth_lowpoly": smooth_lowpoly,
 }
 
 

@@ -93,6 +93,127 @@ def build_mesh(
     return MeshArrays(name, positions, corner_vertices, normals, np.ascontiguousarray(triangles), dropped)
 
 
+LIGHT_TYPES = ("POINT", "SUN", "SPOT", "AREA")  # Lights.kind indexes these
+AREA_SHAPES = ("SQUARE", "RECTANGLE", "DISK", "ELLIPSE")  # Lights.shape indexes these
+
+
+@dataclass
+class Lights:
+    """The scene's lights, camera-relative like the instances (float64 arrays, one row a light).
+
+    What Cycles reads of a Blender light and nothing more: ``color`` is colour x
+    temperature colour x power x 2^exposure (W for point, spot and area lights, W/m^2
+    for the sun), ``radius`` the point/spot ``shadow_soft_size``, ``angle`` the sun's
+    angular diameter, ``size`` the area light's extents along ``axis_u`` / ``axis_v``
+    with the object's scale applied (Cycles scales the axes with the transform).
+    ``direction`` is where the light points: the object's -Z axis.
+    """
+
+    kind: np.ndarray  # (L,) int32 into LIGHT_TYPES
+    position: np.ndarray  # (L, 3) view space
+    direction: np.ndarray  # (L, 3) unit
+    axis_u: np.ndarray  # (L, 3) unit: the light's X axis
+    axis_v: np.ndarray  # (L, 3) unit: the light's Y axis
+    color: np.ndarray  # (L, 3)
+    radius: np.ndarray  # (L,)
+    angle: np.ndarray  # (L,) radians
+    spot_size: np.ndarray  # (L,) full cone angle, radians
+    spot_blend: np.ndarray  # (L,) 0..1
+    shape: np.ndarray  # (L,) int32 into AREA_SHAPES
+    size: np.ndarray  # (L, 2)
+    cast_shadow: np.ndarray  # (L,) bool
+    soft_falloff: np.ndarray  # (L,) bool: point/spot sampled as a disk facing the point (Blender's default)
+    normalize: np.ndarray  # (L,) bool: area power spread over the area (Blender's default)
+    names: list[str] = field(default_factory=list)
+
+    FIELDS = ("kind", "position", "direction", "axis_u", "axis_v", "color", "radius", "angle", "spot_size",
+              "spot_blend", "shape", "size", "cast_shadow", "soft_falloff", "normalize")
+
+    def __post_init__(self):
+        n = np.asarray(self.kind).reshape(-1).shape[0]
+        shapes = {"position": 3, "direction": 3, "axis_u": 3, "axis_v": 3, "color": 3, "size": 2}
+        for name in self.FIELDS:
+            kind = {"kind": np.int32, "shape": np.int32, "cast_shadow": bool, "soft_falloff": bool,
+                    "normalize": bool}.get(name, np.float64)
+            value = np.asarray(getattr(self, name), dtype=kind)
+            value = value.reshape((n, shapes[name]) if name in shapes else (n,))
+            if kind is np.float64 and not np.isfinite(value).all():
+                raise SceneError(f"a light has a NaN or infinite {name}")
+            setattr(self, name, value)
+        if n and (self.kind.min() < 0 or self.kind.max() >= len(LIGHT_TYPES)):
+            raise SceneError("a light has an unknown type")
+        if n and (self.shape.min() < 0 or self.shape.max() >= len(AREA_SHAPES)):
+            raise SceneError("an area light has an unknown shape")
+        if (self.radius < 0).any() or (self.angle < 0).any() or (self.size < 0).any():
+            raise SceneError("light radius, angle and size must not be negative")
+
+    @property
+    def count(self) -> int:
+        return int(self.kind.shape[0])
+
+    @classmethod
+    def empty(cls) -> "Lights":
+        return cls.of([])
+
+    @classmethod
+    def of(cls, lights: list["Light"]) -> "Lights":
+        """Arrays from a list of ``Light`` (tests and scripts build scenes this way)."""
+        rows = {name: [getattr(light, name) for light in lights] for name in cls.FIELDS if name != "kind"}
+        kinds = [LIGHT_TYPES.index(light.type) for light in lights]
+        rows["shape"] = [AREA_SHAPES.index(light.shape) for light in lights]
+        return cls(kind=kinds, names=[light.name for light in lights], **rows)
+
+
+@dataclass
+class Light:
+    """One light, for building ``Lights`` by hand (view space, Blender's units and defaults)."""
+
+    type: str
+    position: tuple = (0.0, 0.0, 0.0)
+    direction: tuple = (0.0, 0.0, -1.0)
+    axis_u: tuple = (1.0, 0.0, 0.0)
+    axis_v: tuple = (0.0, 1.0, 0.0)
+    color: tuple = (1000.0, 1000.0, 1000.0)
+    radius: float = 0.1
+    angle: float = float(np.radians(0.526))
+    spot_size: float = float(np.radians(45.0))
+    spot_blend: float = 0.15
+    shape: str = "SQUARE"
+    size: tuple = (1.0, 1.0)
+    cast_shadow: bool = True
+    soft_falloff: bool = True
+    normalize: bool = True
+    name: str = "Light"
+
+
+@dataclass
+class InstanceShading:
+    """What the ray-traced colour layers shade a hit with, per instance (its first material).
+
+    ``albedo`` is the diffuse colour (a Principled BSDF's Base Color, a Diffuse BSDF's
+    Color, else the material's viewport colour), ``emission`` the emitted radiance
+    (colour x strength), ``glass_ior`` the index of refraction of a glass-like surface
+    (Glass BSDF, Principled transmission >= 0.5) and 0 for an opaque one.
+    """
+
+    albedo: np.ndarray  # (I, 3)
+    emission: np.ndarray  # (I, 3)
+    glass_ior: np.ndarray  # (I,)
+
+    def __post_init__(self):
+        self.albedo = np.asarray(self.albedo, np.float32).reshape(-1, 3)
+        self.emission = np.asarray(self.emission, np.float32).reshape(-1, 3)
+        self.glass_ior = np.asarray(self.glass_ior, np.float32).reshape(-1)
+        if not (self.albedo.shape[0] == self.emission.shape[0] == self.glass_ior.shape[0]):
+            raise SceneError("instance shading arrays differ in length")
+        for name in ("albedo", "emission", "glass_ior"):
+            if not np.isfinite(getattr(self, name)).all():
+                raise SceneError(f"an instance has a NaN or infinite {name}")
+
+
+DEFAULT_ALBEDO = 0.8  # Cycles shades an object without a material as a grey 0.8 diffuse surface
+
+
 @dataclass
 class SceneArrays:
     """Meshes, their instances relative to the camera, and the camera.
@@ -109,6 +230,14 @@ class SceneArrays:
     view_layer: str = "ViewLayer"
     ao_distance: float = 10.0  # the world's AO distance (Blender's default world: 10)
     notes: dict = field(default_factory=dict)
+    # Per instance: the object's shadow terminator geometry offset (Cycles' cutoff for
+    # lifting ray origins off smooth low-poly surfaces); None: Blender's default 0.1.
+    instance_terminator_offset: np.ndarray | None = None
+    # Lights, and what hits are shaded with (None: every instance a grey 0.8 diffuse
+    # surface, as Cycles renders objects without material); the world's uniform colour.
+    lights: Lights = field(default_factory=Lights.empty)
+    instance_shading: InstanceShading | None = None
+    world_color: tuple = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
         self.instance_mesh = np.asarray(self.instance_mesh, dtype=np.int32).reshape(-1)
@@ -121,6 +250,15 @@ class SceneArrays:
             raise SceneError("an instance refers to a mesh that does not exist")
         if not np.isfinite(self.instance_to_camera).all():
             raise SceneError("an instance has a NaN or infinite transform")
+        if self.instance_terminator_offset is not None:
+            self.instance_terminator_offset = np.asarray(self.instance_terminator_offset, dtype=np.float32).reshape(-1)
+            if self.instance_terminator_offset.shape != self.instance_mesh.shape:
+                raise SceneError("instance_terminator_offset and instance_mesh differ in length")
+        if self.instance_shading is not None and self.instance_shading.albedo.shape[0] != self.instance_mesh.shape[0]:
+            raise SceneError("instance_shading and instance_mesh differ in length")
+        self.world_color = tuple(float(c) for c in np.asarray(self.world_color, np.float64).reshape(3))
+        if not np.isfinite(self.world_color).all():
+            raise SceneError("the world colour is NaN or infinite")
         if not (np.isfinite(self.ao_distance) and self.ao_distance > 0):
             raise SceneError(f"AO distance must be positive and finite, got {self.ao_distance}")
 

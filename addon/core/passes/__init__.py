@@ -5,6 +5,10 @@ from .depth_darkening import ColorDarkenedPass, DepthDarkeningPass
 from .gbuffer import DepthLayerPass, GBufferPass, NormalLayerPass
 from .gtao import GTAOPass
 from .hbao import HBAOPass
+from .raytrace import AORTPass, GridPass, SurfacesPass
+from .reflections import ReflectionRTPass
+from .shadows import ShadowRTPass
 from .ssao import SSAOPass
 
-GRAPH = PassGraph([GBufferPass, DepthLayerPass, NormalLayerPass, SSAOPass, HBAOPass, DepthDarkeningPass, ColorDarkenedPass, GTAOPass])
+GRAPH = PassGraph([GBufferPass, DepthLayerPass, NormalLayerPass, SSAOPass, HBAOPass, DepthDarkeningPass, ColorDarkenedPass, GTAOPass,
+                   GridPass, SurfacesPass, AORTPass, ShadowRTPass, ReflectionRTPass])

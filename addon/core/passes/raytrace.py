@@ -1,0 +1,133 @@
+"""Ray-traced passes: the grid, the surfaces camera rays see, and ``ao_rt``.
+
+``grid`` is built only when a requested layer traces rays (the pass graph sees to
+that) and only over what those rays can reach: each ray layer registers a *reach*
+(``RAY_REACH``) that turns the box of visible points into the box its rays can touch
+(AO: the visible points grown by the AO distance), and the grid covers their union.
+Geometry outside it is never flattened or uploaded.
+
+``ao_rt`` is the project's ground truth: Cycles' AO pass, computed the way Cycles
+computes it (see ``rt_ao.frag`` and ``common/terminator.glsl``), so at high sample
+counts it agrees with a Cycles reference within their joint noise.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from .. import gl
+from ..graph import Frame, Pass
+from ..params import Param
+from ..raytrace import grid as grid_build
+from ..raytrace.ao import SURFACE_TEXTURES, surface_targets, trace_ao
+from ..raytrace.gpu import GridTextures
+from ..raytrace.triangles import flatten
+from .ao_common import ao_layer_spec, camera_uniforms
+from .gbuffer import gbuffer_pixels, place_in_output
+
+Box = tuple[np.ndarray, np.ndarray]
+# layer name -> (frame, box of visible points) -> box its rays can reach, or None: anywhere
+RAY_REACH: dict[str, Callable[[Frame, Box], Box | None]] = {}
+
+
+def visible_box(frame: Frame) -> Box | None:
+    """View-space bounds of the points the G-buffer sees (None: it sees nothing)."""
+    depth = gbuffer_pixels(frame, "depth")[..., 0][::-1]  # GL row order, as view_position
+    covered = depth > 0
+    if not covered.any():
+        return None
+    camera = frame.scene.camera
+    h, w = depth.shape
+    left, right, bottom, top = camera.window_viewplane()
+    x = left + (right - left) * (np.arange(w) + 0.5) / w
+    y = bottom + (top - bottom) * (np.arange(h) + 0.5) / h
+    z = depth[covered].astype(np.float64)
+    rows, cols = np.nonzero(covered)
+    if camera.projection == "ORTHO":
+        px, py = x[cols], y[rows]
+    else:
+        px, py = x[cols] * z, y[rows] * z
+    points = np.stack([px, py, -z], axis=1)
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    # Pixel centres miss the last half pixel of an object: grow by a pixel's footprint.
+    footprint = max((right - left) / w, (top - bottom) / h) * (1.0 if camera.projection == "ORTHO" else float(z.max()))
+    return lo - footprint, hi + footprint
+
+
+def reach_of_ao(frame: Frame, visible: Box) -> Box:
+    r = frame.ao_distance
+    return visible[0] - r, visible[1] + r
+
+
+class GridPass(Pass):
+    name = "grid"
+    needs = ("gbuffer",)
+    makes = ("grid",)
+    parameters = {
+        "density": Param(2.0, 0.01, 64.0, "grid cells per triangle (the resolution heuristic's lambda)"),
+        "memory_mb": Param(2048.0, 16.0, 1.0e6, "refuse to build a grid needing more memory than this (MB)"),
+    }
+
+    def run(self, frame: Frame) -> None:
+        values = self.values(frame)
+        visible = visible_box(frame)
+        box = None
+        if visible is not None:
+            reaches = [RAY_REACH[name](frame, visible) for name in frame.requested if name in RAY_REACH]
+            if reaches and all(r is not None for r in reaches):
+                box = (np.min([r[0] for r in reaches], axis=0), np.max([r[1] for r in reaches], axis=0))
+        triangles = flatten(frame.scene, box)
+        grid = grid_build.build(triangles, float(values["density"]), float(values["memory_mb"]), box)
+        frame.notes["grid"] = grid.statistics()
+        frame.resources["grid"] = GridTextures.upload(grid, with_normals=True)
+
+
+class SurfacesPass(Pass):
+    """What each pixel's camera ray hits, as surface samples (``raytrace/surfaces.glsl``)."""
+
+    name = "surfaces"
+    needs = ("grid",)
+    makes = ("surfaces",)
+
+    def run(self, frame: Frame) -> None:
+        camera = frame.scene.camera
+        size = frame.resources["gbuffer"]["size"]
+        grid = frame.resources["grid"]
+        textures, fbo = surface_targets(size)
+        gl.fullscreen(
+            "rt_surfaces.frag", fbo, grid.textures(),
+            {**grid.uniforms(), **camera_uniforms(frame, size),
+             "u_clip": (float(camera.clip_start), float(camera.clip_end))},
+        )
+        frame.resources["surfaces"] = {**textures, "fbo": fbo, "size": size}
+
+
+class AORTPass(Pass):
+    name = "ao_rt"
+    needs = ("surfaces", "grid")
+    makes = ("ao_rt",)
+    layers = (ao_layer_spec("ao_rt", "ray-traced AO through the uniform grid, as Cycles' AO pass computes it; 0 for background"),)
+    parameters = {
+        "samples": Param(16, 1, 65536, "rays per pixel"),
+        "batch": Param(8, 1, 256, "rays per pixel per draw (long draws can trip GPU watchdogs)"),
+        "seed": Param(0, 0, 2**31 - 1, "decorrelates renders: the same seed gives the same noise"),
+    }
+    presets = {
+        "low": {"samples": 4},
+        "medium": {"samples": 16},
+        "high": {"samples": 64},
+        "ultra": {"samples": 256},
+    }
+
+    def run(self, frame: Frame) -> None:
+        values = self.values(frame)
+        surfaces = frame.resources["surfaces"]
+        textures = {name: surfaces[name] for name in SURFACE_TEXTURES}
+        ao = trace_ao(frame.resources["grid"], textures, surfaces["size"], int(values["samples"]),
+                      frame.ao_distance, int(values["seed"]), int(values["batch"]))
+        frame.resources["ao_rt"] = place_in_output(frame, ao[::-1, :, None], 0.0)
+
+
+RAY_REACH["ao_rt"] = reach_of_ao

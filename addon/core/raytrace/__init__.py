@@ -1,0 +1,2 @@
+"""Ray tracing through a uniform grid: CPU build (``grid``), GPU traversal (``gpu``,
+``shaders/raytrace/grid.glsl``), the scene as triangles (``triangles``)."""

@@ -1,0 +1,62 @@
+#version 410 core
+// One batch of ray-traced AO, as Cycles' AO pass computes it (integrate_surface_ao):
+// directions cosine-distributed about the shading normal, origins offset as in
+// raytrace/surfaces.glsl, a ray unoccluded when nothing lies within the AO distance
+// (any hit ends it). Adds the batch's unoccluded count to the running sum.
+//
+// Samples are a 2D low-discrepancy sequence (R2, Roberts 2018, "The Unreasonable
+// Effectiveness of Quasirandom Sequences") offset per pixel by a hash (Cranley &
+// Patterson 1976 rotation), so sample i of every batch continues one sequence: the
+// estimate converges progressively, and pixels decorrelate. Disk samples use Shirley &
+// Chiu's concentric map (1997), lifted to the hemisphere (Malley's method), as Cycles'
+// sample_cos_hemisphere does.
+
+#include "common/sampling.glsl"
+#include "common/terminator.glsl"
+#include "raytrace/grid.glsl"
+#include "raytrace/surfaces.glsl"
+
+uniform sampler2D u_previous;  // running count of unoccluded rays
+uniform int u_first_sample;
+uniform int u_samples;         // rays in this batch
+uniform float u_distance;      // AO distance
+uniform uint u_seed;
+
+out float out_unoccluded;
+
+vec2 concentric_disk(vec2 u) {
+    vec2 s = 2.0 * u - 1.0;
+    if (s.x == 0.0 && s.y == 0.0) return vec2(0.0);
+    float r, phi;
+    if (abs(s.x) > abs(s.y)) { r = s.x; phi = 0.78539816 * (s.y / s.x); }
+    else { r = s.y; phi = 1.57079633 - 0.78539816 * (s.x / s.y); }
+    return r * vec2(cos(phi), sin(phi));
+}
+
+// Orthonormal basis about n without branches on its sign (Duff et al. 2017, JCGT 6(1)).
+mat3 basis(vec3 n) {
+    float sign_z = n.z >= 0.0 ? 1.0 : -1.0;
+    float a = -1.0 / (sign_z + n.z);
+    float b = n.x * n.y * a;
+    return mat3(vec3(1.0 + sign_z * n.x * n.x * a, sign_z * b, -sign_z * n.x),
+                vec3(b, sign_z + n.y * n.y * a, -n.y), n);
+}
+
+void main() {
+    ivec2 texel = ivec2(gl_FragCoord.xy);
+    float sum = texelFetch(u_previous, texel, 0).r;
+    Surface s = surface_at(texel);
+    if (!s.valid) { out_unoccluded = sum; return; }
+    vec2 rotation = hash3(uvec3(uvec2(texel), u_seed)).xy;
+    mat3 frame = basis(s.n);
+    for (int i = 0; i < u_samples; i++) {
+        float k = float(u_first_sample + i);
+        vec2 u = fract(rotation + k * vec2(0.7548776662, 0.5698402910));
+        vec2 disk = concentric_disk(u);
+        vec3 l = frame * vec3(disk, sqrt(max(0.0, 1.0 - dot(disk, disk))));
+        vec3 o = ray_origin(s, l);
+        float t; uint tri; vec2 uv;
+        if (!grid_trace(o, l, 0.0, u_distance, true, t, tri, uv)) sum += 1.0;
+    }
+    out_unoccluded = sum;
+}

@@ -1,0 +1,22 @@
+#version 410 core
+// Trace one caller-given ray per texel (origins and ranges from textures): the tracer
+// on its own, for tests against exact answers and for the benchmark against Embree.
+
+#include "raytrace/grid.glsl"
+
+uniform sampler2D u_ray_origin;     // xyz origin, w tmin
+uniform sampler2D u_ray_direction;  // xyz direction, w tmax
+uniform bool u_any_hit;
+
+layout(location = 0) out vec4 out_hit;  // t (tmax on a miss), barycentrics of v1 and v2, 1 on a hit
+layout(location = 1) out uint out_triangle;  // 0xFFFFFFFF on a miss
+
+void main() {
+    ivec2 texel = ivec2(gl_FragCoord.xy);
+    vec4 o = texelFetch(u_ray_origin, texel, 0);
+    vec4 d = texelFetch(u_ray_direction, texel, 0);
+    float t; uint tri; vec2 uv;
+    bool hit = grid_trace(o.xyz, d.xyz, o.w, d.w, u_any_hit, t, tri, uv);
+    out_hit = vec4(hit ? t : d.w, uv, hit ? 1.0 : 0.0);
+    out_triangle = hit ? tri : 0xFFFFFFFFu;
+}

@@ -1,0 +1,125 @@
+"""``ao_rt`` against Cycles' AO pass, pixel by pixel, and what makes it trustworthy.
+
+The comparison is a statistical test, the way renderers test themselves (Mitsuba 3's
+render tests compare against references with a variance-aware test rather than a
+fixed tolerance). Each side is rendered twice with different seeds; the spread of
+the two halves estimates each pixel's noise, so neither renderer's sampler needs to
+be modelled (both stratify: their variance is far below the binomial bound). With
+D = ours - Cycles per pixel:
+- the mean of D (the bias) must lie within 4 standard errors of 0, and below 0.003;
+- mean(D^2) / mean(expected D^2) must be close to 1: a per-pixel bias anywhere (an
+  edge, a terminator, a thin plate) adds to the numerator even where it cancels in
+  the mean;
+- pixels with |z| > 5, z from the locally pooled variance, must be rare.
+"""
+
+import numpy as np
+import pytest
+
+from addon.blender import reference, scenes
+from addon.blender.extract import extract
+from addon.core.compare import dilate, silhouettes
+from addon.core.errors import GILayersError
+from addon.core.render import render_layers
+from addon.core.scene import build_mesh
+from synthetic import box, quad, rotation_x, scene_of, translation
+
+RESOLUTION = (128, 72)
+SAMPLES = 256  # per half: each side is the mean of two renders
+
+
+def box_filter(values: np.ndarray, radius: int) -> np.ndarray:
+    padded = np.pad(values, radius, mode="edge")
+    out = np.zeros_like(values)
+    for dy in range(2 * radius + 1):
+        for dx in range(2 * radius + 1):
+            out += padded[dy:dy + values.shape[0], dx:dx + values.shape[1]]
+    return out / (2 * radius + 1) ** 2
+
+
+@pytest.fixture(scope="module", params=scenes.AO_SCENES)
+def halves(request):
+    scene = scenes.build(request.param)
+    scenes.set_resolution(scene, *RESOLUTION)
+    arrays = extract(scene)
+    ours = [render_layers(arrays, ["ao_rt"], {"ao_rt.samples": SAMPLES, "ao_rt.seed": seed}).layers["ao_rt"][..., 0]
+            for seed in (11, 12)]
+    theirs = [reference.render_reference(scene, scene.view_layers[0], samples=SAMPLES, seed=seed)[0]
+              for seed in (21, 22)]
+    depth = theirs[0]["depth"][..., 0]
+    keep = (depth < 1e9) & ~dilate(silhouettes(depth), 1)
+    return request.param, ours, [t["ao"][..., 0] for t in theirs], keep
+
+
+def test_converges_to_cycles_ao_within_joint_noise(halves):
+    name, ours, theirs, keep = halves
+    d = (ours[0] + ours[1]) / 2 - (theirs[0] + theirs[1]) / 2
+    expected = ((ours[0] - ours[1]) ** 2 + (theirs[0] - theirs[1]) ** 2) / 4  # Var(D) per pixel, unbiased
+    n = int(keep.sum())
+    assert n > 300, f"{name}: too few comparable pixels ({n})"
+    bias = float(d[keep].mean())
+    standard_error = float(np.sqrt(expected[keep].sum()) / n)
+    assert abs(bias) <= 4 * standard_error + 1e-4, f"{name}: bias {bias:+.5f}, standard error {standard_error:.5f}"
+    assert abs(bias) <= 0.003, f"{name}: bias {bias:+.5f}"
+    ratio = float((d[keep] ** 2).mean() / max(expected[keep].mean(), 1e-12))
+    assert ratio < 1.35, f"{name}: mean D^2 is {ratio:.2f} x what the noise explains"
+    pooled = box_filter(np.where(keep, expected, 0.0), 2) / np.maximum(box_filter(keep.astype(float), 2), 1e-9)
+    z = d[keep] / np.sqrt(pooled[keep] + 1e-7)
+    assert np.mean(np.abs(z) > 5) < 0.003, f"{name}: {np.mean(np.abs(z) > 5):.4f} of pixels with |z| > 5"
+
+
+def box_scene(resolution=(64, 48)):
+    camera_to_world = translation(0, 0, 0) @ rotation_x(np.radians(55)) @ translation(0, 0, 4)
+    world_to_camera = np.linalg.inv(camera_to_world)
+    objects = [(quad(10.0), world_to_camera), (box(1.0), world_to_camera @ translation(0, 0, 0.5))]
+    return scene_of(objects, camera_to_world=camera_to_world, resolution=resolution, clip_start=0.01, clip_end=100)
+
+
+def test_batches_continue_one_sequence():
+    """Progressive accumulation: 32 rays in batches of 4 are the same 32 rays as one batch."""
+    scene = box_scene()
+    one = render_layers(scene, ["ao_rt"], {"ao_rt.samples": 32, "ao_rt.batch": 32, "ao_distance": 1.0}).layers["ao_rt"]
+    many = render_layers(scene, ["ao_rt"], {"ao_rt.samples": 32, "ao_rt.batch": 4, "ao_distance": 1.0}).layers["ao_rt"]
+    np.testing.assert_allclose(many, one, atol=1e-6)
+
+
+def test_error_falls_with_samples():
+    """Against a 2048-ray render, 64 rays are closer than 4: the estimate converges."""
+    scene = box_scene()
+    settings = {"ao_distance": 1.0, "ao_rt.seed": 5}
+    truth = render_layers(scene, ["ao_rt"], {**settings, "ao_rt.samples": 2048, "ao_rt.seed": 9}).layers["ao_rt"]
+    errors = [np.abs(render_layers(scene, ["ao_rt"], {**settings, "ao_rt.samples": n}).layers["ao_rt"] - truth).mean()
+              for n in (4, 64)]
+    assert errors[1] < errors[0] / 3, errors  # stratified: at least the 1/sqrt(n) rate (4x here)
+
+
+def test_the_grid_holds_only_what_ao_rays_can_reach():
+    """Geometry farther than the AO distance from every visible point is not flattened."""
+    camera_to_world = rotation_x(np.radians(55)) @ translation(0, 0, 4)
+    world_to_camera = np.linalg.inv(camera_to_world)
+    objects = [(quad(10.0), world_to_camera), (box(1.0), world_to_camera @ translation(0, 0, 0.5)),
+               (box(1.0), world_to_camera @ translation(0, 0, 50.0)),  # far above, out of view and reach
+               (box(1.0), world_to_camera @ translation(0, -80.0, 0))]  # far behind the camera
+    scene = scene_of(objects, camera_to_world=camera_to_world, resolution=(64, 48), clip_start=0.01, clip_end=500)
+    result = render_layers(scene, ["ao_rt"], {"ao_distance": 1.0, "ao_rt.samples": 1})
+    assert result.report["scene"]["grid"]["triangles"] == 2 + 12
+
+
+def bumpy_grid(n: int):
+    """A +Z-facing n x n grid of quads (2 n^2 triangles) with a bumpy height, side 10."""
+    x, y = np.meshgrid(np.linspace(-5, 5, n + 1), np.linspace(-5, 5, n + 1))
+    vertices = np.stack([x, y, 0.1 * np.sin(3 * x) * np.cos(2 * y)], axis=-1).reshape(-1, 3)
+    i = np.arange(n)[None, :] + (n + 1) * np.arange(n)[:, None]
+    quads = np.stack([i, i + 1, i + n + 2, i + n + 1], axis=-1).reshape(-1, 4)
+    triangles = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    corners = triangles.reshape(-1)
+    return build_mesh("bumpy", vertices, corners, np.tile([0.0, 0.0, 1.0], (corners.size, 1)),
+                      np.arange(corners.size).reshape(-1, 3))
+
+
+def test_a_grid_over_the_memory_limit_is_refused_with_the_numbers():
+    camera_to_world = rotation_x(np.radians(55)) @ translation(0, 0, 4)
+    scene = scene_of([(bumpy_grid(150), np.linalg.inv(camera_to_world))], camera_to_world=camera_to_world)
+    with pytest.raises(GILayersError, match=r"45,000 triangles would need about .* MB .*over the limit of 16 MB: "
+                                            r"lower grid.density \(now 64\) or raise grid.memory_mb"):
+        render_layers(scene, ["ao_rt"], {"grid.density": 64.0, "grid.memory_mb": 16.0, "ao_rt.samples": 1})
