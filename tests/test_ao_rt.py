@@ -37,26 +37,23 @@ def box_filter(values: np.ndarray, radius: int) -> np.ndarray:
     return out / (2 * radius + 1) ** 2
 
 
-@pytest.fixture(scope="module", params=scenes.AO_SCENES)
-def halves(request):
-    scene = scenes.build(request.param)
-    scenes.set_resolution(scene, *RESOLUTION)
+def render_halves(scene, samples=SAMPLES):
+    """Two ao_rt renders and two Cycles renders (different seeds), and the pixels to compare."""
     arrays = extract(scene)
-    ours = [render_layers(arrays, ["ao_rt"], {"ao_rt.samples": SAMPLES, "ao_rt.seed": seed}).layers["ao_rt"][..., 0]
-            for seed in (11, 12)]
-    theirs = [reference.render_reference(scene, scene.view_layers[0], samples=SAMPLES, seed=seed)[0]
+    ours = [render_layers(arrays, ["ao_rt"], {"ao_rt.samples": samples, "ao_rt.seed": seed, "ao_rt.blur_radius": 0}
+                          ).layers["ao_rt"][..., 0] for seed in (11, 12)]
+    theirs = [reference.render_reference(scene, scene.view_layers[0], samples=samples, seed=seed)[0]
               for seed in (21, 22)]
     depth = theirs[0]["depth"][..., 0]
     keep = (depth < 1e9) & ~dilate(silhouettes(depth), 1)
-    return request.param, ours, [t["ao"][..., 0] for t in theirs], keep
+    return ours, [t["ao"][..., 0] for t in theirs], keep
 
 
-def test_converges_to_cycles_ao_within_joint_noise(halves):
-    name, ours, theirs, keep = halves
+def assert_agrees_within_noise(name, ours, theirs, keep, min_pixels=300):
     d = (ours[0] + ours[1]) / 2 - (theirs[0] + theirs[1]) / 2
     expected = ((ours[0] - ours[1]) ** 2 + (theirs[0] - theirs[1]) ** 2) / 4  # Var(D) per pixel, unbiased
     n = int(keep.sum())
-    assert n > 300, f"{name}: too few comparable pixels ({n})"
+    assert n > min_pixels, f"{name}: too few comparable pixels ({n})"
     bias = float(d[keep].mean())
     standard_error = float(np.sqrt(expected[keep].sum()) / n)
     assert abs(bias) <= 4 * standard_error + 1e-4, f"{name}: bias {bias:+.5f}, standard error {standard_error:.5f}"
@@ -66,6 +63,37 @@ def test_converges_to_cycles_ao_within_joint_noise(halves):
     pooled = box_filter(np.where(keep, expected, 0.0), 2) / np.maximum(box_filter(keep.astype(float), 2), 1e-9)
     z = d[keep] / np.sqrt(pooled[keep] + 1e-7)
     assert np.mean(np.abs(z) > 5) < 0.003, f"{name}: {np.mean(np.abs(z) > 5):.4f} of pixels with |z| > 5"
+
+
+@pytest.fixture(scope="module", params=scenes.AO_SCENES)
+def halves(request):
+    scene = scenes.build(request.param)
+    scenes.set_resolution(scene, *RESOLUTION)
+    return (request.param, *render_halves(scene))
+
+
+def test_converges_to_cycles_ao_within_joint_noise(halves):
+    assert_agrees_within_noise(*halves)
+
+
+@pytest.mark.parametrize("hidden_from", ["visible_camera", "visible_shadow"])
+def test_ray_visibility_follows_cycles(hidden_from):
+    """An object hidden from the camera still occludes AO (AO rays are shadow rays in
+    Cycles); one hidden from shadow rays is seen but occludes nothing."""
+    scene = scenes.empty_file()
+    scene.world.light_settings.distance = 1.0
+    scenes.link(scene, "Floor", scenes.grid_mesh("Floor", 1, 1, (6, 6)))
+    cube = scenes.primitive("cube", "Cube", size=1.0, location=(0, 0, 0.7))
+    setattr(cube, hidden_from, False)
+    scenes.add_camera(scene, (0, -2.5, 5.5), (0, 0, 0), lens=35)
+    scenes.set_resolution(scene, 96, 64)
+    ours, theirs, keep = render_halves(scene, samples=128)
+    assert_agrees_within_noise(hidden_from, ours, theirs, keep)
+    floor_near_cube = keep & (np.abs(np.arange(96) - 48)[None, :] < 30)
+    if hidden_from == "visible_camera":  # the cube is gone from view, its contact shadow is not
+        assert ours[0][floor_near_cube].min() < 0.8
+    else:
+        assert ours[0][keep & (ours[0] > 0)].min() > 0.999  # nothing occludes
 
 
 def box_scene(resolution=(64, 48)):
@@ -83,10 +111,23 @@ def test_batches_continue_one_sequence():
     np.testing.assert_allclose(many, one, atol=1e-6)
 
 
+def test_the_blur_cuts_noise_without_moving_the_mean():
+    """Denoised presets: at 4 rays the blurred estimate is closer to a 1024-ray one than
+    the raw one, and the image mean moves less than the raw noise would allow."""
+    scene = box_scene((96, 72))
+    base = {"ao_distance": 1.0, "ao_rt.seed": 3}
+    truth = render_layers(scene, ["ao_rt"], {**base, "ao_rt.samples": 1024, "ao_rt.blur_radius": 0,
+                                             "ao_rt.seed": 8}).layers["ao_rt"]
+    raw = render_layers(scene, ["ao_rt"], {**base, "ao_rt.samples": 4, "ao_rt.blur_radius": 0}).layers["ao_rt"]
+    blurred = render_layers(scene, ["ao_rt"], {**base, "ao_rt.samples": 4, "ao_rt.blur_radius": 3}).layers["ao_rt"]
+    assert np.abs(blurred - truth).mean() < 0.5 * np.abs(raw - truth).mean()
+    assert abs(float(blurred.mean() - truth.mean())) < 0.005
+
+
 def test_error_falls_with_samples():
     """Against a 2048-ray render, 64 rays are closer than 4: the estimate converges."""
     scene = box_scene()
-    settings = {"ao_distance": 1.0, "ao_rt.seed": 5}
+    settings = {"ao_distance": 1.0, "ao_rt.seed": 5, "ao_rt.blur_radius": 0}
     truth = render_layers(scene, ["ao_rt"], {**settings, "ao_rt.samples": 2048, "ao_rt.seed": 9}).layers["ao_rt"]
     errors = [np.abs(render_layers(scene, ["ao_rt"], {**settings, "ao_rt.samples": n}).layers["ao_rt"] - truth).mean()
               for n in (4, 64)]

@@ -10,6 +10,7 @@ from addon.blender import scenes
 from addon.blender.extract import extract
 from addon.core.errors import SceneError
 from addon.core.render import render_layers
+from addon.core.scene import VISIBLE_ALL, VISIBLE_CAMERA
 
 
 def test_render_settings_of_modifiers_are_used_not_viewport_ones():
@@ -21,14 +22,22 @@ def test_render_settings_of_modifiers_are_used_not_viewport_ones():
     assert extract(scene).triangle_count == 6 * 16 * 2
 
 
-def test_objects_hidden_from_render_or_camera_rays_are_left_out():
+def test_objects_hidden_from_render_are_left_out_and_ray_visibility_is_kept():
+    """Hidden from the camera an object still casts AO and shadows in Cycles, so it is
+    extracted with its ray visibility; hidden from every ray or from render, it is not."""
     scene = scenes.empty_file()
     scenes.primitive("cube", "Shown")
     scenes.primitive("cube", "HiddenInRender", location=(3, 0, 0)).hide_render = True
     scenes.primitive("cube", "NotForCamera", location=(-3, 0, 0)).visible_camera = False
+    no_rays = scenes.primitive("cube", "NoRays", location=(0, 3, 0))
+    for flag in ("visible_camera", "visible_shadow", "visible_diffuse", "visible_glossy", "visible_transmission"):
+        setattr(no_rays, flag, False)
     scenes.add_camera(scene, (0, -8, 0), (0, 0, 0))
     arrays = extract(scene)
-    assert arrays.instance_names == ["Shown"]
+    assert sorted(arrays.instance_names) == ["NotForCamera", "Shown"]
+    visibility = dict(zip(arrays.instance_names, arrays.instance_visibility))
+    assert visibility["Shown"] == VISIBLE_ALL
+    assert visibility["NotForCamera"] == VISIBLE_ALL & ~VISIBLE_CAMERA
 
 
 def test_collection_and_geometry_node_instances_share_one_upload():

@@ -6,7 +6,7 @@ import pytest
 from addon.core.errors import SceneError
 from addon.core.render import render_layers
 from addon.core.scene import build_mesh
-from synthetic import quad, rotation_x, scale, scene_of, translation
+from synthetic import box, quad, rotation_x, scale, scene_of, translation
 
 FLOAT_NOISE = 1e-6  # relative; float32 interpolation of view-space depth
 
@@ -144,3 +144,26 @@ def test_report_lists_passes_skipped_and_exr_channel_names():
     assert {"name": "depth", "why": "no requested layer depends on it"} in report["skipped"]
     assert report["layers"]["normal"]["channels"] == ["ViewLayer.Normal.X", "ViewLayer.Normal.Y", "ViewLayer.Normal.Z"]
     assert report["total_seconds"] >= sum(p["seconds"] for p in report["passes"])
+
+
+def test_unchanged_meshes_are_not_uploaded_again_on_the_next_frame():
+    """An animation re-extracts each frame; meshes equal to last frame's are drawn from
+    the buffers already on the GPU, changed ones are uploaded, and the image is the same."""
+    floor, cube = quad(10.0), box(1.0)
+    camera_to_world = rotation_x(np.radians(50)) @ translation(0, 0, 5)
+    view = np.linalg.inv(camera_to_world)
+    first = render_layers(scene_of([(floor, view), (cube, view)], camera_to_world=camera_to_world), ["depth"])
+    # The next frame: the cube moved (a transform), the floor's arrays were extracted anew (equal copies).
+    floor_copy = build_mesh(floor.name, floor.vertex_positions.copy(), floor.corner_vertices.copy(),
+                            floor.corner_normals.copy(), floor.triangles.copy())
+    moved = render_layers(scene_of([(floor_copy, view), (cube, view @ translation(0.5, 0, 0))],
+                                   camera_to_world=camera_to_world), ["depth"])
+    assert moved.report["scene"]["meshes_reused"] == 2 and moved.report["scene"]["meshes_uploaded"] == 0
+    assert not np.array_equal(moved.layers["depth"], first.layers["depth"])  # the cube did move
+    # A deformed mesh is uploaded again, and drawn deformed.
+    bent = build_mesh(floor.name, floor.vertex_positions * np.float32([1, 1, 0]) + np.float32([0, 0, 0.3]),
+                      floor.corner_vertices, floor.corner_normals, floor.triangles)
+    raised = render_layers(scene_of([(bent, view), (cube, view @ translation(0.5, 0, 0))],
+                                    camera_to_world=camera_to_world), ["depth"])
+    assert raised.report["scene"]["meshes_uploaded"] == 1 and raised.report["scene"]["meshes_reused"] == 1
+    assert raised.layers["depth"].min() < moved.layers["depth"].min()

@@ -18,7 +18,8 @@ import numpy as np
 
 from ..core.camera import Camera, orthonormal_frame
 from ..core.errors import GILayersError, SceneError
-from ..core.scene import AREA_SHAPES, LIGHT_TYPES, InstanceShading, Lights, MeshArrays, SceneArrays, build_mesh
+from ..core.scene import (AREA_SHAPES, LIGHT_TYPES, VISIBLE_CAMERA, VISIBLE_DIFFUSE, VISIBLE_GLOSSY, VISIBLE_SHADOW,
+                          VISIBLE_TRANSMISSION, InstanceShading, Lights, MeshArrays, SceneArrays, build_mesh)
 
 GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
 NO_SURFACE_TYPES = {"CURVES", "POINTCLOUD", "VOLUME", "GREASEPENCIL", "GPENCIL"}
@@ -90,6 +91,16 @@ def camera_from_scene(scene, camera_object) -> Camera:
     )
 
 
+VISIBILITY_FLAGS = (("visible_camera", VISIBLE_CAMERA), ("visible_shadow", VISIBLE_SHADOW),
+                    ("visible_diffuse", VISIBLE_DIFFUSE), ("visible_glossy", VISIBLE_GLOSSY),
+                    ("visible_transmission", VISIBLE_TRANSMISSION))
+
+
+def ray_visibility(ob) -> int:
+    """The object's ray visibility as VISIBLE_* bits (0: no ray sees it)."""
+    return sum(bit for name, bit in VISIBILITY_FLAGS if getattr(ob, name, True))
+
+
 def arrays_from_depsgraph(depsgraph, view_layer_name: str, camera: Camera | None = None) -> SceneArrays:
     """Walk the evaluated instances once; each unique geometry is read once.
 
@@ -107,6 +118,7 @@ def arrays_from_depsgraph(depsgraph, view_layer_name: str, camera: Camera | None
     matrices: list[np.ndarray] = []
     names: list[str] = []
     terminator_offsets: list[float] = []
+    visibilities: list[int] = []
     unsupported: dict[str, int] = {}
     degenerate_only = 0  # zero-area triangles of meshes that had nothing else
     for inst in depsgraph.object_instances:
@@ -116,7 +128,8 @@ def arrays_from_depsgraph(depsgraph, view_layer_name: str, camera: Camera | None
             continue
         if ob.type not in GEOMETRY_TYPES or not inst.show_self:
             continue
-        if not getattr(ob, "visible_camera", True):
+        visibility = ray_visibility(ob)
+        if not visibility:
             continue
         key = (ob.type, ob.data.as_pointer() if ob.data is not None else ob.original.as_pointer())
         index = index_of.get(key)
@@ -134,6 +147,7 @@ def arrays_from_depsgraph(depsgraph, view_layer_name: str, camera: Camera | None
         matrices.append(np.array(inst.matrix_world, dtype=np.float64))
         names.append(ob.name)
         terminator_offsets.append(getattr(ob, "shadow_terminator_geometry_offset", 0.1))
+        visibilities.append(visibility)
 
     to_camera = world_to_camera @ np.array(matrices).reshape(-1, 4, 4) if matrices else np.zeros((0, 4, 4))
     notes = {"objects_without_surfaces": unsupported} if unsupported else {}
@@ -149,6 +163,7 @@ def arrays_from_depsgraph(depsgraph, view_layer_name: str, camera: Camera | None
         ao_distance=scene.world.light_settings.distance if scene.world else SceneArrays.ao_distance,
         notes=notes,
         instance_terminator_offset=np.array(terminator_offsets, dtype=np.float32),
+        instance_visibility=np.array(visibilities, dtype=np.uint32),
     )
 
 

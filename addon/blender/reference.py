@@ -97,3 +97,95 @@ def render_reference(scene, view_layer, samples: int, ao_distance: float | None 
         "blender": bpy.app.version_string,
     }
     return layers, report
+
+
+# -- shadow_rt's reference: Cycles' Diffuse Direct with and without shadows -------------
+
+
+def render_shadow_reference(scene, view_layer, samples: int, seed: int = 0) -> tuple[np.ndarray, dict]:
+    """Cycles' shadow fraction per pixel, as ``shadow_rt`` defines it: the Diffuse Direct
+    pass (every surface a white diffuse, no bounces, a black world) with the
+    shadow-casting lights casting, divided by the same with their shadows off; lights
+    that cast no shadow are left out of both, as the layer leaves them out. Light MIS is
+    off so that, with no bounces, next-event estimation carries all the direct light.
+    Returns ((H, W) float32 with 1 where no light reaches and 0 for background, report).
+    The scene is changed (materials, lights, world): use a throwaway scene."""
+    configure_cycles(scene, view_layer, samples, None, seed)
+    view_layer.use_pass_diffuse_direct = True
+    white = bpy.data.materials.new("GILayersWhiteDiffuse")
+    white.use_nodes = True
+    nodes = white.node_tree.nodes
+    nodes.clear()
+    diffuse, output = nodes.new("ShaderNodeBsdfDiffuse"), nodes.new("ShaderNodeOutputMaterial")
+    diffuse.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
+    white.node_tree.links.new(diffuse.outputs[0], output.inputs["Surface"])
+    view_layer.material_override = white
+    scene.world.color = (0.0, 0.0, 0.0)
+    if scene.world.node_tree is not None:
+        for node in scene.world.node_tree.nodes:
+            if node.type == "BACKGROUND":
+                node.inputs["Strength"].default_value = 0.0
+    lights = [ob.data for ob in scene.objects if ob.type == "LIGHT"]
+    casting = [light for light in lights if light.use_shadow]
+    for light in lights:
+        light.cycles.use_multiple_importance_sampling = False
+        if not light.use_shadow:
+            light.energy = 0.0
+    passes = []
+    for shadows in (True, False):
+        for light in casting:
+            light.use_shadow = shadows
+        scene.cycles.seed = seed + (0 if shadows else 7919)
+        passes.append(_render_diffuse_direct(scene, view_layer))
+    for light in casting:
+        light.use_shadow = True
+    (lit, depth), (unshadowed, _) = passes
+    y = lambda rgb: rgb @ np.array([0.2126, 0.7152, 0.0722], np.float32)
+    num, den = y(lit), y(unshadowed)
+    fraction = np.divide(num, den, out=np.ones_like(den), where=den > 0)
+    fraction = np.where(depth < 1e9, fraction, 0.0).astype(np.float32)
+    return fraction, {"engine": "CYCLES", "samples": samples, "seed": seed, "blender": bpy.app.version_string,
+                      "lights": len(lights), "shadow_casting": len(casting)}
+
+
+def _render_diffuse_direct(scene, view_layer) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W, 3) Diffuse Direct and (H, W) depth of one Cycles render."""
+    with tempfile.TemporaryDirectory(prefix="gilayers-cycles-") as tmp:
+        path = Path(tmp) / "cycles.exr"
+        scene.render.filepath = str(path)
+        bpy.ops.render.render(write_still=True, scene=scene.name, layer=view_layer.name)
+        if not path.exists():
+            raise GILayersError("Cycles wrote no image")
+        channels = exr.read_channels(path)
+    vl = view_layer.name
+    rgb = np.stack([_find(channels, vl, ("DiffDir", "Diffuse Direct"), c) for c in "RGB"], axis=-1)
+    return rgb, _find(channels, vl, ("Depth",), "Z")
+
+
+def render_specular_reference(scene, view_layer, samples: int, seed: int = 0, bounces: int = 16) -> tuple[np.ndarray, dict]:
+    """Cycles' specular radiance, Glossy Color x (Direct + Indirect) + Transmission Color x
+    (Direct + Indirect): for a scene whose
+    surfaces are perfect mirrors for camera rays and emission-only otherwise (and
+    glass), this is what ``reflection_rt`` defines. (H, W, 3) float32 and a report."""
+    configure_cycles(scene, view_layer, samples, None, seed)
+    cycles = scene.cycles
+    cycles.max_bounces = cycles.glossy_bounces = cycles.transmission_bounces = bounces
+    cycles.diffuse_bounces = 0
+    for name in ("glossy_direct", "glossy_indirect", "glossy_color",
+                 "transmission_direct", "transmission_indirect", "transmission_color"):
+        setattr(view_layer, f"use_pass_{name}", True)
+    with tempfile.TemporaryDirectory(prefix="gilayers-cycles-") as tmp:
+        path = Path(tmp) / "cycles.exr"
+        scene.render.filepath = str(path)
+        bpy.ops.render.render(write_still=True, scene=scene.name, layer=view_layer.name)
+        if not path.exists():
+            raise GILayersError("Cycles wrote no image")
+        channels = exr.read_channels(path)
+    vl = view_layer.name
+    rgb = lambda names: np.stack([_find(channels, vl, names, c) for c in "RGB"], axis=-1)
+    # Cycles' light passes are divided by their colour pass: the radiance is their product.
+    total = (rgb(("GlossCol", "Glossy Color")) * (rgb(("GlossDir", "Glossy Direct")) + rgb(("GlossInd", "Glossy Indirect")))
+             + rgb(("TransCol", "Transmission Color")) * (rgb(("TransDir", "Transmission Direct"))
+                                                         + rgb(("TransInd", "Transmission Indirect"))))
+    return np.asarray(total, np.float32), {"engine": "CYCLES", "samples": samples, "seed": seed,
+                                           "bounces": bounces, "blender": bpy.app.version_string}

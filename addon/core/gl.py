@@ -8,6 +8,7 @@ driver). Shaders are GLSL 410 core, the newest version macOS offers, loaded from
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import threading
@@ -35,7 +36,12 @@ def _backends() -> list[str | None]:
     if sys.platform in ("darwin", "win32"):
         return [None]
     headless = not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY")
-    return ["egl", None] if headless else [None, "egl"]
+    # Inside a Blender with a window, a GLX context made beside Blender's own crashes
+    # Blender when it quits (measured: Blender 5.2 LTS under Xvfb with Mesa, a
+    # segmentation fault at exit after one render of the layers; none with EGL).
+    bpy = sys.modules.get("bpy")
+    in_blender_window = bpy is not None and not getattr(getattr(bpy, "app", None), "background", True)
+    return ["egl", None] if headless or in_blender_window else [None, "egl"]
 
 
 def context():
@@ -71,10 +77,22 @@ def context():
         )
 
 
+_release_hooks: list = []
+
+
+def on_release(hook) -> None:
+    """Call ``hook()`` in ``release()`` before the context goes: caches of GL objects
+    made on it (the G-buffer's mesh uploads) free them there."""
+    if hook not in _release_hooks:
+        _release_hooks.append(hook)
+
+
 def release() -> None:
     """Destroy the context and its programs; the next ``context()`` makes a new one."""
     global _context
     with _lock:
+        for hook in _release_hooks:
+            hook()
         for vao in _fullscreen_vaos.values():
             vao.release()
         _fullscreen_vaos.clear()
@@ -86,9 +104,34 @@ def release() -> None:
             _context = None
 
 
-def renderer_info() -> dict:
+_current = threading.local()
+
+
+@contextlib.contextmanager
+def current():
+    """Make the context current for a block of GL work; blocks nest freely.
+
+    moderngl's ``with ctx`` does not nest: leaving an inner block makes *no* context
+    current. Inside Blender another context (Blender's own) must be current again
+    when we are done, so GI Layers never leaves its context current between calls;
+    every entry point that touches GL runs inside ``with gl.current():``, and only the
+    outermost block switches contexts.
+    """
     ctx = context()
-    with ctx:
+    depth = getattr(_current, "depth", 0)
+    if depth == 0:
+        ctx.__enter__()
+    _current.depth = depth + 1
+    try:
+        yield ctx
+    finally:
+        _current.depth = depth
+        if depth == 0:
+            ctx.__exit__(None, None, None)
+
+
+def renderer_info() -> dict:
+    with current() as ctx:
         return {k: ctx.info[k] for k in ("GL_VENDOR", "GL_RENDERER", "GL_VERSION")}
 
 

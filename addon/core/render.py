@@ -69,7 +69,7 @@ def render_layers(scene: SceneArrays, layers: Sequence[str], settings: dict | No
     timings = []
     # Made current for this request and the previous context restored after: Blender
     # (its UI, its compositor) makes contexts of its own current on this thread too.
-    with gl.context():
+    with gl.current():
         try:
             for pass_class in plan.passes:
                 t0 = time.perf_counter()

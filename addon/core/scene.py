@@ -214,6 +214,12 @@ class InstanceShading:
 DEFAULT_ALBEDO = 0.8  # Cycles shades an object without a material as a grey 0.8 diffuse surface
 
 
+# Ray visibility bits (Blender's Object.visible_camera, _shadow, _diffuse, _glossy,
+# _transmission); the shaders' RAY_VISIBLE_* in raytrace/grid.glsl match.
+VISIBLE_CAMERA, VISIBLE_SHADOW, VISIBLE_DIFFUSE, VISIBLE_GLOSSY, VISIBLE_TRANSMISSION = 1, 2, 4, 8, 16
+VISIBLE_ALL = 31
+
+
 @dataclass
 class SceneArrays:
     """Meshes, their instances relative to the camera, and the camera.
@@ -233,6 +239,10 @@ class SceneArrays:
     # Per instance: the object's shadow terminator geometry offset (Cycles' cutoff for
     # lifting ray origins off smooth low-poly surfaces); None: Blender's default 0.1.
     instance_terminator_offset: np.ndarray | None = None
+    # Per instance: which rays see it, VISIBLE_* bits (Blender's Object ray visibility:
+    # Cycles' AO rays are shadow rays, so an object hidden from the camera still
+    # occludes AO unless its shadow visibility is off). None: every ray.
+    instance_visibility: np.ndarray | None = None
     # Lights, and what hits are shaded with (None: every instance a grey 0.8 diffuse
     # surface, as Cycles renders objects without material); the world's uniform colour.
     lights: Lights = field(default_factory=Lights.empty)
@@ -250,6 +260,10 @@ class SceneArrays:
             raise SceneError("an instance refers to a mesh that does not exist")
         if not np.isfinite(self.instance_to_camera).all():
             raise SceneError("an instance has a NaN or infinite transform")
+        if self.instance_visibility is not None:
+            self.instance_visibility = np.asarray(self.instance_visibility, dtype=np.uint32).reshape(-1)
+            if self.instance_visibility.shape != self.instance_mesh.shape:
+                raise SceneError("instance_visibility and instance_mesh differ in length")
         if self.instance_terminator_offset is not None:
             self.instance_terminator_offset = np.asarray(self.instance_terminator_offset, dtype=np.float32).reshape(-1)
             if self.instance_terminator_offset.shape != self.instance_mesh.shape:

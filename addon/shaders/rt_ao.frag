@@ -2,7 +2,8 @@
 // One batch of ray-traced AO, as Cycles' AO pass computes it (integrate_surface_ao):
 // directions cosine-distributed about the shading normal, origins offset as in
 // raytrace/surfaces.glsl, a ray unoccluded when nothing lies within the AO distance
-// (any hit ends it). Adds the batch's unoccluded count to the running sum.
+// (any hit ends it). Adds the batch's unoccluded count to the running sum; the last
+// batch also divides by the total count (u_scale), leaving the unoccluded fraction.
 //
 // Samples are a 2D low-discrepancy sequence (R2, Roberts 2018, "The Unreasonable
 // Effectiveness of Quasirandom Sequences") offset per pixel by a hash (Cranley &
@@ -21,6 +22,7 @@ uniform int u_first_sample;
 uniform int u_samples;         // rays in this batch
 uniform float u_distance;      // AO distance
 uniform uint u_seed;
+uniform float u_scale;         // 1, or 1 / total samples on the last batch
 
 out float out_unoccluded;
 
@@ -46,7 +48,7 @@ void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);
     float sum = texelFetch(u_previous, texel, 0).r;
     Surface s = surface_at(texel);
-    if (!s.valid) { out_unoccluded = sum; return; }
+    if (!s.valid) { out_unoccluded = 0.0; return; }
     vec2 rotation = hash3(uvec3(uvec2(texel), u_seed)).xy;
     mat3 frame = basis(s.n);
     for (int i = 0; i < u_samples; i++) {
@@ -56,7 +58,8 @@ void main() {
         vec3 l = frame * vec3(disk, sqrt(max(0.0, 1.0 - dot(disk, disk))));
         vec3 o = ray_origin(s, l);
         float t; uint tri; vec2 uv;
+        grid_ray_mask = RAY_VISIBLE_SHADOW;
         if (!grid_trace(o, l, 0.0, u_distance, true, t, tri, uv)) sum += 1.0;
     }
-    out_unoccluded = sum;
+    out_unoccluded = sum * u_scale;
 }

@@ -12,6 +12,7 @@ import numpy as np
 
 from .. import gl
 from ..graph import Frame, LayerSpec, Pass
+from ..scene import VISIBLE_CAMERA
 
 BACKGROUND_DEPTH = 1.0e10  # what Cycles writes in its Depth pass where no surface is hit
 
@@ -68,6 +69,9 @@ class GBufferPass(Pass):
         prog = gl.program("gbuffer.vert", "gbuffer.frag")
         prog["u_projection"].write(camera.projection_matrix(window).T.astype("f4").tobytes())
         prog["u_orthographic"].value = camera.projection == "ORTHO"
+        # The depth test's logarithmic depth (gbuffer.frag), scaled in float64.
+        prog["u_near"].value = camera.clip_start
+        prog["u_inv_log_range"].value = 1.0 / np.log(camera.clip_end / camera.clip_start)
 
         fbo.use()
         ctx.viewport = (0, 0, *size)
@@ -75,46 +79,112 @@ class GBufferPass(Pass):
         ctx.disable(ctx.CULL_FACE)
         ctx.enable(ctx.DEPTH_TEST)
         records, usable = instance_records(scene.instance_to_camera)
+        # Hidden from the camera, an object may still cast AO and shadows (ray passes see it).
+        camera_visible = (np.ones(usable.shape, bool) if scene.instance_visibility is None
+                          else (scene.instance_visibility & VISIBLE_CAMERA) != 0)
         singular = int((~usable).sum())
         if singular:
             frame.notes["singular_instances_skipped"] = singular
+        drawn = []
         try:
             for mesh_index, mesh in enumerate(scene.meshes):
-                chosen = (scene.instance_mesh == mesh_index) & usable
+                chosen = (scene.instance_mesh == mesh_index) & usable & camera_visible
                 if mesh.triangle_count == 0 or not chosen.any():
                     continue
-                self._draw(ctx, prog, mesh, records[chosen])
+                upload = UPLOADS.get(ctx, mesh)
+                drawn.append(upload)
+                self._draw(ctx, prog, upload, records[chosen])
         finally:
             ctx.disable(ctx.DEPTH_TEST)
+            frame.notes["meshes_uploaded"], frame.notes["meshes_reused"] = UPLOADS.keep_only(drawn)
 
     @staticmethod
-    def _draw(ctx, prog, mesh, records: np.ndarray) -> None:
-        positions = position_texture(ctx, mesh.vertex_positions)
-        buffers = [
-            ctx.buffer(mesh.corner_vertices),
-            ctx.buffer(mesh.corner_normals),
-            ctx.buffer(np.ascontiguousarray(records)),
-            ctx.buffer(mesh.triangles),
-        ]
+    def _draw(ctx, prog, upload: "MeshUpload", records: np.ndarray) -> None:
+        instances = ctx.buffer(np.ascontiguousarray(records))
         vao = ctx.vertex_array(
             prog,
             [
-                (buffers[0], "1i", "in_corner_vertex"),
-                (buffers[1], "3f", "in_normal"),
-                (buffers[2], INSTANCE_FORMAT, *INSTANCE_ATTRIBUTES),
+                (upload.corner_vertices, "1i", "in_corner_vertex"),
+                (upload.corner_normals, "3f", "in_normal"),
+                (instances, INSTANCE_FORMAT, *INSTANCE_ATTRIBUTES),
             ],
-            index_buffer=buffers[3],
+            index_buffer=upload.triangles,
             index_element_size=4,
         )
         try:
-            positions.use(location=0)
+            upload.positions.use(location=0)
             prog["u_vertex_positions"].value = 0
             vao.render(ctx.TRIANGLES, instances=records.shape[0])
         finally:
             vao.release()
-            positions.release()
-            for b in buffers:
-                b.release()
+            instances.release()
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    return a is b or (a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b))
+
+
+class MeshUpload:
+    """One mesh's arrays on the GPU, with the arrays they were made from."""
+
+    def __init__(self, ctx, mesh):
+        self.source = (mesh.vertex_positions, mesh.corner_vertices, mesh.corner_normals, mesh.triangles)
+        self.positions = position_texture(ctx, mesh.vertex_positions)
+        self.corner_vertices = ctx.buffer(mesh.corner_vertices)
+        self.corner_normals = ctx.buffer(mesh.corner_normals)
+        self.triangles = ctx.buffer(mesh.triangles)
+        self.reused = False
+
+    def holds(self, mesh) -> bool:
+        return all(_same(a, b) for a, b in zip(self.source, (mesh.vertex_positions, mesh.corner_vertices,
+                                                            mesh.corner_normals, mesh.triangles)))
+
+    def release(self) -> None:
+        for obj in (self.positions, self.corner_vertices, self.corner_normals, self.triangles):
+            obj.release()
+
+
+class MeshUploads:
+    """The meshes drawn in the last frame, kept on the GPU for the next one.
+
+    An animation re-extracts every frame, but most meshes do not change between
+    frames (only transforms and the camera move): a mesh whose arrays equal last
+    frame's (compared exactly, a memory compare, far cheaper than an upload on a real
+    GPU) is drawn from the buffers already there. Only meshes drawn in the latest frame
+    are kept, so the cache never holds more than one frame's geometry.
+    """
+
+    def __init__(self):
+        self.entries: dict[str, MeshUpload] = {}
+        gl.on_release(self.clear)
+
+    def get(self, ctx, mesh) -> MeshUpload:
+        entry = self.entries.get(mesh.name)
+        if entry is not None and entry.holds(mesh):
+            entry.reused = True
+            return entry
+        if entry is not None:
+            entry.release()
+        entry = self.entries[mesh.name] = MeshUpload(ctx, mesh)
+        return entry
+
+    def keep_only(self, drawn: list) -> tuple[int, int]:
+        """Drop what this frame did not draw; returns (uploaded, reused) counts."""
+        kept = {id(u) for u in drawn}
+        for name in [n for n, u in self.entries.items() if id(u) not in kept]:
+            self.entries.pop(name).release()
+        reused = sum(1 for u in drawn if u.reused)
+        for u in drawn:
+            u.reused = False
+        return len(drawn) - reused, reused
+
+    def clear(self) -> None:
+        for entry in self.entries.values():
+            entry.release()
+        self.entries.clear()
+
+
+UPLOADS = MeshUploads()
 
 
 POSITION_TEXTURE_WIDTH = 4096  # texels per row; 16384 rows reach 67M vertices

@@ -21,11 +21,11 @@ from .. import gl
 from ..graph import Frame, Pass
 from ..params import Param
 from ..raytrace import grid as grid_build
-from ..raytrace.ao import SURFACE_TEXTURES, surface_targets, trace_ao
+from ..raytrace.ao import SURFACE_TEXTURES, surface_targets, trace_ao_texture
 from ..raytrace.gpu import GridTextures
 from ..raytrace.triangles import flatten
-from .ao_common import ao_layer_spec, camera_uniforms
-from .gbuffer import gbuffer_pixels, place_in_output
+from .ao_common import SHARED_PARAMETERS, ao_layer_spec, camera_uniforms, finish_ao
+from .gbuffer import gbuffer_pixels, place_in_output, read_texture
 
 Box = tuple[np.ndarray, np.ndarray]
 # layer name -> (frame, box of visible points) -> box its rays can reach, or None: anywhere
@@ -66,7 +66,9 @@ class GridPass(Pass):
     needs = ("gbuffer",)
     makes = ("grid",)
     parameters = {
-        "density": Param(2.0, 0.01, 64.0, "grid cells per triangle (the resolution heuristic's lambda)"),
+        # 8: measured at 1M triangles (scripts/bench_raytrace.py, README): against 2, primary
+        # rays 1.5x and AO rays 1.7x faster for 1.5x the memory; 16 adds ~15 % for 1.5x more.
+        "density": Param(8.0, 0.01, 64.0, "grid cells per triangle (the resolution heuristic's lambda)"),
         "memory_mb": Param(2048.0, 16.0, 1.0e6, "refuse to build a grid needing more memory than this (MB)"),
     }
 
@@ -105,6 +107,10 @@ class SurfacesPass(Pass):
 
 
 class AORTPass(Pass):
+    """Unbiased by default (no blur): the reference the other methods are measured
+    against. ``blur_radius`` > 0 runs the screen-space methods' depth-aware bilateral
+    blur over it, trading a little bias at creases for far less noise per ray."""
+
     name = "ao_rt"
     needs = ("surfaces", "grid")
     makes = ("ao_rt",)
@@ -113,21 +119,31 @@ class AORTPass(Pass):
         "samples": Param(16, 1, 65536, "rays per pixel"),
         "batch": Param(8, 1, 256, "rays per pixel per draw (long draws can trip GPU watchdogs)"),
         "seed": Param(0, 0, 2**31 - 1, "decorrelates renders: the same seed gives the same noise"),
+        "blur_radius": Param(0, 0, 32, "bilateral blur taps each side (0: none, the unbiased estimate)"),
+        "blur_tolerance": SHARED_PARAMETERS["blur_tolerance"],
     }
+    # Measured on corner_room at 320x180 against 64-spp Cycles (noise floor 0.009 MAE):
+    # 4 rays + blur 3 reach 0.019 MAE (raw: 0.066), 16 rays + blur 3 0.014 (raw 0.028).
     presets = {
-        "low": {"samples": 4},
-        "medium": {"samples": 16},
-        "high": {"samples": 64},
-        "ultra": {"samples": 256},
+        "low": {"samples": 4, "blur_radius": 3},
+        "medium": {"samples": 16, "blur_radius": 2},
+        "high": {"samples": 64, "blur_radius": 0},
+        "ultra": {"samples": 256, "blur_radius": 0},
     }
 
     def run(self, frame: Frame) -> None:
         values = self.values(frame)
         surfaces = frame.resources["surfaces"]
         textures = {name: surfaces[name] for name in SURFACE_TEXTURES}
-        ao = trace_ao(frame.resources["grid"], textures, surfaces["size"], int(values["samples"]),
-                      frame.ao_distance, int(values["seed"]), int(values["batch"]))
-        frame.resources["ao_rt"] = place_in_output(frame, ao[::-1, :, None], 0.0)
+        ao, release = trace_ao_texture(frame.resources["grid"], textures, surfaces["size"], int(values["samples"]),
+                                       frame.ao_distance, int(values["seed"]), int(values["batch"]))
+        try:
+            if int(values["blur_radius"]) > 0:
+                frame.resources["ao_rt"] = finish_ao(frame, "ao_rt", {"texture": ao}, 1.0, values)
+            else:
+                frame.resources["ao_rt"] = place_in_output(frame, read_texture(ao, 1), 0.0)
+        finally:
+            release()
 
 
 RAY_REACH["ao_rt"] = reach_of_ao

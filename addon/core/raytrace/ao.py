@@ -1,9 +1,7 @@
 """Ray-traced AO from any set of surface samples (camera hits, bake texels).
 
-Progressive: batches of rays are added into a running count (two textures, ping-pong:
-reading and writing one texture in the same draw is undefined), so a large sample
-count never runs as one long draw (GPU drivers reset draws that take seconds) and the
-sequence continues across batches. The mean of n binary visibility samples is the
+Progressive (``progressive.accumulate_texture``): batches of rays are added into a
+running count and the sequence continues across batches. The mean of n binary visibility samples is the
 estimate; its standard error is at most sqrt(p (1 - p) / n) (stratification only
 lowers it), which the tests use for their z-scores.
 """
@@ -14,6 +12,7 @@ import numpy as np
 
 from .. import gl
 from .gpu import GridTextures
+from .progressive import accumulate_texture
 
 SURFACE_TEXTURES = ("u_surface_position", "u_surface_normal", "u_surface_geometric", "u_surface_lift")
 
@@ -30,33 +29,23 @@ def surface_targets(size: tuple[int, int]) -> tuple[dict, object]:
 
 
 def trace_ao(grid: GridTextures, surfaces: dict, size: tuple[int, int], samples: int, distance: float,
-             seed: int = 0, batch: int = 8) -> np.ndarray:
+             seed: int = 0, batch: int = 8, first_sample: int = 0) -> np.ndarray:
     """Fraction of unoccluded rays per texel, (H, W) float32 with row 0 at the *bottom*
-    (GL order; callers flip for images). Texels without a surface read 0."""
-    ctx = gl.context()
-    targets = []
-    for _ in range(2):
-        tex = ctx.texture(size, 1, dtype="f4")
-        tex.filter = (ctx.NEAREST, ctx.NEAREST)
-        targets.append((tex, ctx.framebuffer(color_attachments=[tex])))
+    (GL order; callers flip for images). Texels without a surface read 0.
+    ``first_sample``: where in the per-texel sequence these rays start, so calls that
+    split one estimate (a bake's sub-texel passes) keep one stratified sequence."""
+    texture, release = trace_ao_texture(grid, surfaces, size, samples, distance, seed, batch, first_sample)
     try:
-        targets[0][1].clear(0.0, 0.0, 0.0, 0.0)
-        done = 0
-        current = 0
-        while done < samples:
-            count = min(batch, samples - done)
-            source, (_, fbo) = targets[current][0], targets[1 - current]
-            gl.fullscreen(
-                "rt_ao.frag", fbo,
-                {"u_previous": source, **surfaces, **grid.textures()},
-                {**grid.uniforms(), "u_first_sample": done, "u_samples": count,
-                 "u_distance": float(distance), "u_seed": int(seed) & 0xFFFFFFFF},
-            )
-            done += count
-            current = 1 - current
-        result = np.frombuffer(targets[current][0].read(), np.float32).reshape(size[1], size[0])
-        return (result / max(1, samples)).astype(np.float32)
+        return np.frombuffer(texture.read(), np.float32).reshape(size[1], size[0]).copy()
     finally:
-        for tex, fbo in targets:
-            fbo.release()
-            tex.release()
+        release()
+
+
+def trace_ao_texture(grid: GridTextures, surfaces: dict, size: tuple[int, int], samples: int, distance: float,
+                     seed: int = 0, batch: int = 8, first_sample: int = 0):
+    """Like ``trace_ao`` but leaves the result on the GPU for further passes (a blur):
+    returns (R32F texture of the unoccluded fraction, function releasing it)."""
+    return accumulate_texture(
+        "rt_ao.frag", size, samples, batch, {**surfaces, **grid.textures()},
+        {**grid.uniforms(), "u_distance": float(distance), "u_seed": int(seed) & 0xFFFFFFFF}, components=1,
+        first_sample=first_sample)

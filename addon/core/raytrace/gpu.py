@@ -16,6 +16,7 @@ import numpy as np
 
 from .. import gl
 from ..errors import GILayersError
+from ..scene import VISIBLE_ALL
 from .grid import Grid
 
 REF_ROW_BITS = 12  # GRID_REF_ROW_BITS in grid.glsl
@@ -38,6 +39,11 @@ class GridTextures:
 
     @classmethod
     def upload(cls, grid: Grid, with_normals: bool = False) -> "GridTextures":
+        with gl.current():  # current for this call (and restored after), also when called on its own
+            return cls._upload(grid, with_normals)
+
+    @classmethod
+    def _upload(cls, grid: Grid, with_normals: bool) -> "GridTextures":
         ctx = gl.context()
         limit = ctx.info["GL_MAX_TEXTURE_SIZE"]
         limit_3d = ctx.info["GL_MAX_3D_TEXTURE_SIZE"]
@@ -57,15 +63,20 @@ class GridTextures:
         refs_data[: grid.references.size] = grid.references
         refs = ctx.texture((1 << REF_ROW_BITS, ref_rows), 1, refs_data.tobytes(), dtype="u4")
 
-        def per_corner_texture(values: np.ndarray, w: np.ndarray | None):
+        def per_corner_texture(values: np.ndarray, w0: np.ndarray | None = None, w1: np.ndarray | None = None):
             data = np.zeros((tri_rows << TRI_ROW_BITS, 3, 4), np.float32)
             data[: tris.count, :, :3] = values
-            if w is not None:
-                data[: tris.count, 0, 3] = w
+            if w0 is not None:
+                data[: tris.count, 0, 3] = w0
+            if w1 is not None:
+                data[: tris.count, 1, 3] = w1
             return ctx.texture((3 << TRI_ROW_BITS, tri_rows), 4, data.tobytes(), dtype="f4")
 
-        vertices = per_corner_texture(tris.vertices, tris.terminator_offset)
-        normals = per_corner_texture(tris.normals, None) if with_normals else None
+        # v1.w: the VISIBLE_* bits as a float (small integers are exact; raw bits would be
+        # denormals, which GPUs may flush to zero).
+        visibility = np.full(tris.count, VISIBLE_ALL, np.float32) if tris.visibility is None else tris.visibility
+        vertices = per_corner_texture(tris.vertices, tris.terminator_offset, visibility.astype(np.float32))
+        normals = per_corner_texture(tris.normals) if with_normals else None
         for tex in (cells, refs, vertices, normals):
             if tex is not None:
                 tex.filter = (ctx.NEAREST, ctx.NEAREST)
@@ -134,6 +145,11 @@ def trace_rays(grid: GridTextures, origins, directions, tmin=0.0, tmax=np.inf,
                any_hit: bool = False, mode: str = "single") -> Hits:
     """Trace rays ``origins + t * directions``, t in (tmin, tmax]; nearest hits (or any
     hit). Directions need not be unit length: t is in their units."""
+    with gl.current():  # current for this call (and restored after), also when called on its own
+        return _trace_rays(grid, origins, directions, tmin, tmax, any_hit, mode)
+
+
+def _trace_rays(grid, origins, directions, tmin, tmax, any_hit, mode) -> Hits:
     origins, directions, tmin, tmax = _rays(origins, directions, tmin, tmax)
     tmax = np.minimum(tmax, np.float32(3.0e38))
     n = origins.shape[0]

@@ -28,6 +28,7 @@ class Triangles:
     normals: np.ndarray  # (T, 3, 3) float32 corner normals, view space, unit or 0
     terminator_offset: np.ndarray  # (T,) float32: the object's terminator geometry offset cutoff
     instance: np.ndarray | None = None  # (T,) int32: the instance each came from (for shading hits)
+    visibility: np.ndarray | None = None  # (T,) uint32 VISIBLE_* bits of its instance; None: all rays
 
     @property
     def count(self) -> int:
@@ -43,43 +44,75 @@ class Triangles:
 DEFAULT_TERMINATOR_OFFSET = 0.1  # Blender's default Object.shadow_terminator_geometry_offset
 
 
+FLATTEN_CHUNK = 1 << 20  # triangles transformed at once: bounds the float64 temporaries
+
+
 def flatten(scene: SceneArrays, box: tuple[np.ndarray, np.ndarray] | None = None) -> Triangles:
     """Every instance's triangles in view space; only those whose bounding box meets
-    ``box`` (lo, hi) when it is given (the region the requested rays can reach)."""
+    ``box`` (lo, hi) when it is given (the region the requested rays can reach).
+
+    Vectorised over the instances of each mesh (in chunks): a field of 100k
+    instances costs array operations, not 100k Python iterations. Instances whose
+    transformed bounding box misses ``box`` are dropped before any triangle is touched.
+    """
     offsets = scene.instance_terminator_offset
     vertex_chunks, normal_chunks, offset_chunks, instance_chunks = [], [], [], []
+    matrices = scene.instance_to_camera
+    dets = np.linalg.det(matrices[:, :3, :3]) if matrices.size else np.zeros(0)
     for mesh_index, mesh in enumerate(scene.meshes):
         if mesh.triangle_count == 0:
             continue
-        corner_positions = mesh.vertex_positions[mesh.corner_vertices].astype(np.float64)
-        corners = mesh.triangles.astype(np.int64)
-        for instance in np.flatnonzero(scene.instance_mesh == mesh_index):
-            m = scene.instance_to_camera[instance]
-            linear = m[:3, :3]
-            det = np.linalg.det(linear)
-            if not np.isfinite(det) or det == 0:
-                continue  # a zero-scale instance has no area to hit (the G-buffer skips it too)
-            order = corners if det > 0 else corners[:, [0, 2, 1]]
-            positions = corner_positions @ linear.T + m[:3, 3]
-            tri_vertices = positions[order]  # (T, 3, 3) float64
+        # A zero-scale instance has no area to hit (the G-buffer skips it too).
+        chosen = np.flatnonzero((scene.instance_mesh == mesh_index) & np.isfinite(dets) & (dets != 0))
+        if box is not None and chosen.size:
+            chosen = chosen[_instances_meeting(mesh, matrices[chosen], box)]
+        if not chosen.size:
+            continue
+        # np.take on flat indices: several times faster than fancy indexing with (T, 3).
+        corners = mesh.triangles.reshape(-1)
+        vertex_of_corner = np.take(mesh.corner_vertices, corners)
+        tri_positions = np.take(mesh.vertex_positions, vertex_of_corner, axis=0).astype(np.float64).reshape(-1, 3, 3)
+        tri_normals = np.take(mesh.corner_normals, corners, axis=0).astype(np.float64).reshape(-1, 3, 3)
+        per_chunk = max(1, FLATTEN_CHUNK // mesh.triangle_count)
+        for start in range(0, chosen.size, per_chunk):
+            instances = chosen[start:start + per_chunk]
+            m = matrices[instances]
+            linear, offset = m[:, :3, :3], m[:, :3, 3]
+            vertices = np.einsum("kij,tcj->ktci", linear, tri_positions) + offset[:, None, None, :]
+            normal_matrix = np.transpose(np.linalg.inv(linear), (0, 2, 1))
+            normals = np.einsum("kij,tcj->ktci", normal_matrix, tri_normals)
+            length = np.sqrt(np.einsum("...i,...i->...", normals, normals))[..., None]
+            normals = np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
+            mirrored = dets[instances] < 0  # keep front winding: swap two corners
+            if mirrored.any():
+                vertices[mirrored] = vertices[mirrored][:, :, [0, 2, 1]]
+                normals[mirrored] = normals[mirrored][:, :, [0, 2, 1]]
+            owner = np.repeat(instances.astype(np.int32), mesh.triangle_count)
+            vertices = vertices.reshape(-1, 3, 3)
+            normals = normals.reshape(-1, 3, 3)
             if box is not None:
                 lo, hi = box
-                keep = (tri_vertices.max(axis=1) >= lo).all(axis=1) & (tri_vertices.min(axis=1) <= hi).all(axis=1)
-                if not keep.any():
-                    continue
-                tri_vertices = tri_vertices[keep]
-                order = order[keep]
-            normal_matrix = np.linalg.inv(linear).T
-            n = mesh.corner_normals.astype(np.float64) @ normal_matrix.T
-            length = np.linalg.norm(n, axis=1, keepdims=True)
-            n = np.divide(n, length, out=np.zeros_like(n), where=length > 0)
-            vertex_chunks.append(tri_vertices.astype(np.float32))
-            normal_chunks.append(n[order].astype(np.float32))
-            value = DEFAULT_TERMINATOR_OFFSET if offsets is None else float(offsets[instance])
-            offset_chunks.append(np.full(order.shape[0], value, dtype=np.float32))
-            instance_chunks.append(np.full(order.shape[0], instance, dtype=np.int32))
+                v0, v1, v2 = vertices[:, 0], vertices[:, 1], vertices[:, 2]
+                keep = ((np.maximum(np.maximum(v0, v1), v2) >= lo).all(axis=1)
+                        & (np.minimum(np.minimum(v0, v1), v2) <= hi).all(axis=1))
+                vertices, normals, owner = vertices[keep], normals[keep], owner[keep]
+            vertex_chunks.append(vertices.astype(np.float32))
+            normal_chunks.append(normals.astype(np.float32))
+            instance_chunks.append(owner)
+            offset_chunks.append(np.full(owner.shape[0], DEFAULT_TERMINATOR_OFFSET, np.float32) if offsets is None
+                                 else offsets[owner].astype(np.float32))
     if not vertex_chunks:
         empty = np.zeros((0, 3, 3), np.float32)
-        return Triangles(empty, empty.copy(), np.zeros(0, np.float32), np.zeros(0, np.int32))
+        return Triangles(empty, empty.copy(), np.zeros(0, np.float32), np.zeros(0, np.int32), np.zeros(0, np.uint32))
+    instance = np.concatenate(instance_chunks)
+    visibility = None if scene.instance_visibility is None else scene.instance_visibility[instance]
     return Triangles(np.concatenate(vertex_chunks), np.concatenate(normal_chunks), np.concatenate(offset_chunks),
-                     np.concatenate(instance_chunks))
+                     instance, visibility)
+
+
+def _instances_meeting(mesh, matrices: np.ndarray, box) -> np.ndarray:
+    """Mask of instances whose transformed mesh bounding box meets ``box``."""
+    lo, hi = mesh.vertex_positions.min(axis=0).astype(np.float64), mesh.vertex_positions.max(axis=0).astype(np.float64)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    placed = np.einsum("kij,cj->kci", matrices[:, :3, :3], corners) + matrices[:, None, :3, 3]
+    return (placed.max(axis=1) >= box[0]).all(axis=1) & (placed.min(axis=1) <= box[1]).all(axis=1)

@@ -35,6 +35,18 @@ uniform ivec3 u_grid_dims;
 #define RAY_INACTIVE 3
 #define RAY_OVERFLOW 4
 
+// Ray visibility (Blender's Object ray visibility; VISIBLE_* in addon/core/scene.py):
+// each triangle carries its object's bits in v1.w, and a ray skips triangles without
+// the bit of its kind. Set grid_ray_mask before tracing: camera rays need CAMERA, AO
+// and shadow rays SHADOW (as in Cycles, where AO rays are shadow rays), mirror rays
+// GLOSSY, refracted rays TRANSMISSION. The default sees everything.
+#define RAY_VISIBLE_CAMERA 1u
+#define RAY_VISIBLE_SHADOW 2u
+#define RAY_VISIBLE_DIFFUSE 4u
+#define RAY_VISIBLE_GLOSSY 8u
+#define RAY_VISIBLE_TRANSMISSION 16u
+uint grid_ray_mask = 0xFFFFFFFFu;
+
 vec4 triangle_texel(uint tri, int corner) {
     ivec2 texel = ivec2(int(tri & ((1u << GRID_TRI_ROW_BITS) - 1u)) * 3 + corner, int(tri >> GRID_TRI_ROW_BITS));
     return texelFetch(u_tri_vertices, texel, 0);
@@ -69,7 +81,9 @@ RayShear ray_shear(vec3 d) {
 // Both faces count: AO and shadows are blocked by back faces too, as in Cycles.
 bool intersect_triangle(vec3 o, RayShear r, uint tri, float tmin, float tmax, out float t, out vec2 uv) {
     vec3 a = triangle_texel(tri, 0).xyz - o;
-    vec3 b = triangle_texel(tri, 1).xyz - o;
+    vec4 b_and_visibility = triangle_texel(tri, 1);
+    if ((uint(b_and_visibility.w) & grid_ray_mask) == 0u) return false;
+    vec3 b = b_and_visibility.xyz - o;
     vec3 c = triangle_texel(tri, 2).xyz - o;
     float ax = a[r.kx] - r.s.x * a[r.kz], ay = a[r.ky] - r.s.y * a[r.kz];
     float bx = b[r.kx] - r.s.x * b[r.kz], by = b[r.ky] - r.s.y * b[r.kz];
