@@ -1,0 +1,337 @@
+"""AO bakes: UV layouts and vertices, against exact answers and against Cycles' AO bake.
+
+Tolerances come from the noise: a texel's estimate from n rays has standard error at
+most sqrt(p (1 - p) / n) (our stratified sequence only lowers it), and a difference of
+two independent estimates at most sqrt(2) times that; z-scores beyond 4.5 should be
+rare (a few per ten thousand texels). Cycles' bakes are cached under
+build/reference/bake/ (keyed by scene, size, samples, margin and Blender version).
+"""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from addon.core import bake as core_bake
+from addon.core.bake import BakeError
+from addon.core.scene import SceneArrays, build_mesh
+from tests.synthetic import planar_quad
+
+ROOT = Path(__file__).resolve().parent.parent
+CACHE = ROOT / "build" / "reference" / "bake"
+
+
+# -- core, no Blender -----------------------------------------------------------------------------
+
+
+def grid_floor(n, size=2.0):
+    """An n x n-quad floor at z = 0 facing +Z, UVs from x, y over [0.1, 0.9]."""
+    xs = np.linspace(-size / 2, size / 2, n + 1)
+    gx, gy = np.meshgrid(xs, xs)
+    verts = np.stack([gx, gy, np.zeros_like(gx)], -1).reshape(-1, 3)
+    i = (np.arange(n)[:, None] * (n + 1) + np.arange(n)[None, :]).ravel()
+    quads = np.stack([i, i + 1, i + n + 2, i + n + 1], -1)
+    corners = quads.ravel()
+    tris = np.arange(4 * n * n).reshape(-1, 4)
+    tris = np.concatenate([tris[:, [0, 1, 2]], tris[:, [0, 2, 3]]])
+    mesh = build_mesh("floor", verts, corners, np.tile([0.0, 0.0, 1.0], (corners.size, 1)), tris)
+    uv = 0.1 + 0.8 * (verts[corners, :2] + size / 2) / size
+    return mesh, uv
+
+
+def scene_with(meshes, distance):
+    return SceneArrays(camera=None, meshes=meshes, instance_mesh=np.arange(len(meshes)),
+                       instance_to_camera=np.stack([np.eye(4)] * len(meshes)), ao_distance=distance)
+
+
+def ceiling(height, half=30.0):
+    return planar_quad("ceiling", [[-half, -half, height], [-half, half, height], [half, half, height], [half, -half, height]],
+                       (0.0, 0.0, -1.0))
+
+
+def test_floor_under_a_ceiling_matches_the_cosine_law():
+    # A point under an infinite ceiling at height h, AO distance D > h: a cosine-
+    # distributed ray escapes iff cos(theta) < h / D, with probability (h / D)^2.
+    floor, uv = grid_floor(2)
+    scene = scene_with([floor, ceiling(0.5)], 1.0)
+    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
+    samples = 64
+    result = core_bake.bake_uv(scene, [mesh], (48, 48), samples, 1.0, margin=2)
+    inside = result.kind == 1
+    values = result.ao[inside]
+    expected = 0.25
+    se = np.sqrt(expected * (1 - expected) / samples)
+    assert abs(values.mean() - expected) < 4.5 * se / np.sqrt(values.size)
+    assert np.all(np.abs(values - expected) < 4.5 * se)
+    assert np.all(result.ao[result.kind == 0] == 0)
+
+
+def test_an_open_floor_is_unoccluded_and_the_texels_follow_blenders_rule():
+    floor, uv = grid_floor(3)
+    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
+    result = core_bake.bake_uv(scene_with([floor], 1.0), [mesh], (40, 40), 8, 1.0, margin=3)
+    assert np.all(result.ao[result.kind > 0] == 1.0)
+    # Island [4, 36] texels: a texel is baked when its square, moved up-right by 1e-3,
+    # meets the island (measured on Cycles), margin texels within 3 more (8-connected).
+    i = np.arange(40)
+    on = (i + 1.001 >= 4) & (i + 0.001 <= 36)
+    near = (i + 4.001 >= 4) & (i - 2.999 <= 36)
+    assert np.array_equal(result.kind == 1, on[:, None] & on[None, :])
+    centres = core_bake.bake_uv(scene_with([floor], 1.0), [mesh], (40, 40), 8, 1.0, margin=0, conservative=False)
+    on = (i + 0.5 >= 4) & (i + 0.5 < 36)
+    assert np.array_equal(centres.kind == 1, on[:, None] & on[None, :])
+    assert np.array_equal(result.kind > 0, near[:, None] & near[None, :])
+
+
+def test_tiles_change_nothing_but_the_noise():
+    floor, uv = grid_floor(4)
+    scene = scene_with([floor, ceiling(0.3, 0.6)], 0.8)
+    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
+    whole = core_bake.bake_uv(scene, [mesh], (64, 64), 32, 0.8, margin=4, margin_type="ADJACENT_FACES")
+    tiled = core_bake.bake_uv(scene, [mesh], (64, 64), 32, 0.8, margin=4, margin_type="ADJACENT_FACES", tile=16)
+    assert np.array_equal(whole.kind, tiled.kind)
+    d, z = compare(whole.ao, whole.kind, tiled.ao, whole.kind == 1, 32)
+    assert abs(z.mean()) < 4.5 / np.sqrt(z.size) and np.mean(np.abs(z) > 4.5) < 1e-3
+
+
+def test_shared_edges_through_texel_centres_are_not_overlaps():
+    # 8 x 8 quads over 0.1..0.9 of a 40-texel image: every quad diagonal runs through
+    # texel centres; each centre must belong to exactly one triangle.
+    floor, uv = grid_floor(8)
+    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), (uv - 0.1) / 0.8 * (32 / 40) + 4 / 40)
+    result = core_bake.bake_uv(scene_with([floor], 1.0), [mesh], (40, 40), 1, 1.0, margin=0)
+    assert result.report["overlapping_texels"] == 0
+
+
+def test_uv_problems_are_refused_with_a_clear_message():
+    floor, uv = grid_floor(1)
+    scene = scene_with([floor], 1.0)
+    with pytest.raises(BakeError, match="no UV map"):
+        core_bake.bake_uv(scene, [core_bake.bake_mesh("floor", floor, np.eye(4), None)], (16, 16), 1, 1.0)
+    with pytest.raises(BakeError, match="no area"):
+        core_bake.bake_uv(scene, [core_bake.bake_mesh("floor", floor, np.eye(4), np.zeros_like(uv))], (16, 16), 1, 1.0)
+    with pytest.raises(BakeError, match="covers no texel"):
+        core_bake.bake_uv(scene, [core_bake.bake_mesh("floor", floor, np.eye(4), uv + 2.0)], (16, 16), 1, 1.0)
+    folded = uv.copy()
+    folded[3] = folded[1]  # the second triangle (corners 0, 2, 3) folded onto the first (0, 1, 2)
+    bad = core_bake.bake_mesh("floor", floor, np.eye(4), folded)
+    with pytest.raises(BakeError, match="overlapping UVs"):
+        core_bake.bake_uv(scene, [bad], (16, 16), 1, 1.0)
+    assert core_bake.bake_uv(scene, [bad], (16, 16), 1, 1.0, allow_overlap=True).report["overlapping_texels"] > 0
+    with pytest.raises(BakeError, match="NaN"):
+        core_bake.bake_mesh("floor", floor, np.eye(4), np.full_like(uv, np.nan))
+
+
+def test_vertex_values_average_the_neighbourhood_instead_of_point_sampling():
+    # A 2 x 2-quad floor (vertices 1 apart) under a 0.2-wide bar at x = 0.5, between
+    # vertex columns: the vertex at x = 0 or 1 sees little of it, the faces between
+    # are darkened. The vertex value must be the hat-weighted mean of the AO field,
+    # which a fine UV bake of the same floor measures independently.
+    floor, uv = grid_floor(2)
+    bar = planar_quad("bar", [[0.4, -2, 0.15], [0.4, 2, 0.15], [0.6, 2, 0.15], [0.6, -2, 0.15]], (0.0, 0.0, -1.0))
+    scene = scene_with([floor, bar], 0.5)
+    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
+    vertex = core_bake.bake_vertices(scene, mesh, 2048, 0.5, points=64, seed=3)
+    image = core_bake.bake_uv(scene, [mesh], (160, 160), 64, 0.5, margin=0)
+    # Hat function of vertex (x0, y0): (1 - |x - x0|)(1 - |y - y0|) on the unit grid
+    # (bilinear on quads; the triangles' hat differs, so compare on its exact weights).
+    t = (np.arange(160) + 0.5) / 160
+    x = ((t - 0.1) / 0.8) * 2 - 1
+    X, Y = np.meshgrid(x, x)
+    inside = (image.kind == 1) & (np.abs(X) <= 1) & (np.abs(Y) <= 1)
+    verts = floor.vertex_positions
+    for v in (4, 5, 3):  # centre (0, 0), (1, 0) and (-1, 0)
+        x0, y0 = verts[v, :2]
+        # The triangulated hat: the barycentric weight of v in the triangle holding (X, Y).
+        hat = np.clip(1 - np.maximum.reduce([np.abs(X - x0), np.abs(Y - y0), np.abs((X - x0) - (Y - y0))]), 0, None)
+        weights = hat * inside
+        expected = (image.ao * weights).sum() / weights.sum()
+        assert abs(vertex.values[v] - expected) < 0.03, (v, vertex.values[v], expected)
+    # and the middle vertex is clearly darker than its own point value would be
+    centre_point = image.ao[80, 80]
+    assert vertex.values[4] < centre_point - 0.03
+
+
+def test_corner_values_keep_sharp_creases_apart():
+    # Two faces meeting at a right angle with split normals: per-corner values of
+    # the shared vertices differ between the faces (the floor sees the wall, the wall
+    # sees the floor, both equally: symmetric), per-vertex values mix them.
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [0, 1, 1]], float)
+    corners = np.array([0, 1, 2, 3, 0, 3, 5, 4])
+    normals = np.array([[0, 0, 1]] * 4 + [[1, 0, 0]] * 4, float)
+    tris = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]])
+    mesh = build_mesh("fold", v, corners, normals, tris)
+    bm = core_bake.bake_mesh("fold", mesh, np.eye(4), None)
+    scene = scene_with([mesh], 1.0)
+    corner = core_bake.bake_vertices(scene, bm, 512, 1.0, domain="CORNER", points=16)
+    assert corner.values.shape == (8,)
+    assert np.allclose(corner.values[[0, 3]], corner.values[[4, 5]], atol=0.06)
+    point = core_bake.bake_vertices(scene, bm, 512, 1.0, domain="POINT", points=16)
+    assert point.values.shape == (6,)
+    assert np.all((point.values > 0) & (point.values < 1))
+
+
+# -- against Cycles (bpy) ----------------------------------------------------------------------------
+
+
+def cycles_cached(builder, name, size, samples, margin=0, margin_type="EXTEND", **kwargs):
+    import bpy
+
+    from addon.blender import bake
+
+    CACHE.mkdir(parents=True, exist_ok=True)
+    tag = "_".join(f"{k}{v}" for k, v in sorted(kwargs.items())).replace(" ", "")
+    path = CACHE / f"{builder.__name__}{tag}_{name}_{size}_{samples}_{margin}{margin_type}_{bpy.app.version_string}.npz"
+    if path.exists():
+        data = np.load(path)
+        return data["ao"], data["mask"]
+    ao, mask, _ = bake.cycles_bake(name, (size, size), samples, margin, margin_type)
+    np.savez_compressed(path, ao=ao, mask=mask)
+    return ao, mask
+
+
+def compare(ours, kind, theirs, mask, samples):
+    both = (kind == 1) & mask
+    d = (ours - theirs)[both]
+    p = np.clip(0.5 * (ours + theirs)[both], 0.02, 0.98)
+    z = d / np.sqrt(2 * p * (1 - p) / samples)
+    return d, z
+
+
+CASES = {
+    "scan": ("scan", {}),
+    "lowpoly": ("lowpoly", {}),
+    "occluders": ("occluders", {}),
+    "mirrored": ("lowpoly", {"scale": (-1.0, 1.0, 1.0)}),
+    "small_islands": ("small_islands", {}),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_uv_bake_matches_cycles(case):
+    from addon.blender import bake, bake_scenes
+
+    builder_name, kwargs = CASES[case]
+    builder = getattr(bake_scenes, builder_name)
+    size, samples = 64, 256
+    scene, name = builder(**kwargs)
+    theirs, mask = cycles_cached(builder, name, size, samples, **kwargs)
+    scene, name = builder(**kwargs)
+    result, _ = bake.bake_uv([name], (size, size), samples, margin=0, seed=1)
+    kind = result.kind
+    # Same texels (Blender's conservative rule), allowing a hair of float rounding.
+    assert np.count_nonzero((kind > 0) != mask) <= max(2, 0.002 * mask.sum())
+    d, z = compare(result.ao, kind, theirs, mask, samples)
+    assert d.size > 50
+    assert abs(z.mean()) < 4.5 / np.sqrt(z.size) + 0.05, f"bias {d.mean():.4f}"
+    # Outliers sit where AO jumps inside a texel (an object crossing the ground, a
+    # contact edge) and on the border texels of islands a few texels wide, where
+    # which point of the face Cycles samples for a texel whose centre lies outside it
+    # is reproduced only approximately (see bake_locate.frag).
+    # Blender 4.5's bake differs more at such texels (1.6% of the scan's beyond 4.5
+    # sigma, against 0.3% with Blender 5.3), for a reason not yet found.
+    import bpy
+
+    limit = 0.05 if case == "small_islands" else (0.005 if bpy.app.version >= (5, 0, 0) else 0.025)
+    assert np.mean(np.abs(z) > 4.5) < limit
+
+
+def test_margins_fill_like_cycles():
+    from addon.blender import bake, bake_scenes
+
+    for margin_type, tolerance in (("EXTEND", 0.03), ("ADJACENT_FACES", 0.05)):
+        scene, name = bake_scenes.occluders()
+        theirs, mask = cycles_cached(bake_scenes.occluders, name, 64, 64, 4, margin_type)
+        scene, name = bake_scenes.occluders()
+        result, _ = bake.bake_uv([name], (64, 64), 64, margin=4, margin_type=margin_type)
+        assert np.count_nonzero((result.kind > 0) != mask) < 0.03 * mask.sum()
+        margin = (result.kind == 2) & mask
+        assert margin.sum() > 300
+        assert np.abs(result.ao - theirs)[margin].mean() < tolerance
+
+
+def test_a_world_offset_of_1e5_bakes_as_at_the_origin():
+    from addon.blender import bake, bake_scenes
+
+    bake_scenes.occluders()
+    near, _ = bake.bake_uv(["Cube"], (48, 48), 64, margin=2, seed=4)
+    bake_scenes.occluders(offset=(1e5, -1e5, 0.0))
+    far, _ = bake.bake_uv(["Cube"], (48, 48), 64, margin=2, seed=4)
+    assert np.array_equal(near.kind, far.kind)
+    # Same seeds, same rays up to float32 rounding of the frame: nearly identical.
+    assert np.abs(near.ao - far.ao).mean() < 0.01
+
+
+def test_blender_side_errors_are_clear():
+    from addon.blender import bake, bake_scenes
+
+    bake_scenes.without_uv()
+    with pytest.raises(BakeError, match="'Cube' has no UV map"):
+        bake.bake_uv(["Cube"], (32, 32), 4)
+    bake_scenes.overlapping_uv()
+    with pytest.raises(BakeError, match="overlapping UVs"):
+        bake.bake_uv(["Cube"], (32, 32), 4)
+    with pytest.raises(BakeError, match="no object 'Nope'"):
+        bake.bake_uv(["Nope"], (32, 32), 4)
+    with pytest.raises(BakeError, match="no UV map 'Other'"):
+        bake.bake_uv(["Ground"], (32, 32), 4, uv_map="Other")
+
+
+def test_image_datablock_and_colour_attribute():
+    import bpy
+
+    from addon.blender import bake, bake_scenes
+
+    bake_scenes.occluders()
+    result, image = bake.bake_uv(["Cube", "Ground"], (32, 32), 8, margin=1, image_name="AO atlas", allow_overlap=True)
+    assert image.name == "AO atlas" and tuple(image.size) == (32, 32) and image.is_float
+    pixels = np.empty(32 * 32 * 4, np.float32)
+    image.pixels.foreach_get(pixels)
+    assert np.allclose(pixels.reshape(32, 32, 4), result.rgba())
+    vertex = bake.bake_vertices("Cube", 64, domain="CORNER")
+    attr = bpy.data.objects["Cube"].data.color_attributes["AO"]
+    assert attr.domain == "CORNER" and len(attr.data) == 24 == vertex.values.size
+    colors = np.empty(24 * 4, np.float32)
+    attr.data.foreach_get("color", colors)
+    assert np.allclose(colors.reshape(-1, 4)[:, 0], vertex.values)
+    # the cube's bottom corners (on the ground side) are darker than its top corners
+    assert vertex.values.min() < vertex.values.max() - 0.1
+
+
+def gilayers(*args):
+    return subprocess.run([sys.executable, str(ROOT / "scripts" / "gilayers.py"), *map(str, args)],
+                          capture_output=True, text=True, cwd=ROOT, timeout=300)
+
+
+def test_cli_bakes_images_and_vertices(tmp_path):
+    import bpy
+
+    from addon.blender import bake_scenes
+    from addon.core import exr
+
+    bake_scenes.occluders()
+    blend = tmp_path / "occluders.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    out = tmp_path / "{object}.png"
+    run = gilayers("bake", "--blend", blend, "--object", "Cube", "--object", "Ground", "--size", 32, "--samples", 4,
+                   "--margin", 2, "--out", out, "--bits", 16)
+    assert run.returncode == 0, run.stderr
+    for name in ("Cube", "Ground"):
+        png = tmp_path / f"{name}.png"
+        report = json.loads((tmp_path / f"{name}.json").read_text())
+        assert report["objects"] == [name] and report["samples"] == 4
+        oiio = exr._openimageio()
+        spec = oiio.ImageInput.open(str(png)).spec()
+        assert (spec.width, spec.height, spec.nchannels, str(spec.format)) == (32, 32, 4, "uint16")
+    run = gilayers("bake", "--blend", blend, "--object", "Cube", "--target", "vertex", "--samples", 8,
+                   "--out", tmp_path / "baked.blend", "--report", tmp_path / "v.json")
+    assert run.returncode == 0, run.stderr
+    assert json.loads((tmp_path / "v.json").read_text())["values"] == 8
+    bad = gilayers("bake", "--blend", blend, "--object", "Cube", "--size", 32, "--out", tmp_path / "x.jpg")
+    assert bad.returncode == 2 and "must end in" in bad.stderr
+    bad = gilayers("bake", "--blend", blend, "--object", "Cube", "--size", 32, "--out", tmp_path / "x.png", "--bits", 32)
+    assert bad.returncode == 2 and "8 or 16" in bad.stderr
+    assert not (tmp_path / "x.png").exists()
