@@ -198,7 +198,7 @@ def render_raw(scene: SceneArrays, layer: str, settings: dict | None = None):
     from addon.core.params import validate
 
     frame = Frame(scene=scene, settings=validate(settings or {}, GRAPH.passes))
-    with gl.context():
+    with gl.current():
         try:
             for pass_class in GRAPH.plan([layer]).passes:
                 pass_class().run(frame)

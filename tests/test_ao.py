@@ -78,7 +78,7 @@ def _step_edge_frame(resolution):
 
 @pytest.mark.parametrize("resolution", RESOLUTIONS)
 def test_blur_and_upsampling_never_mix_across_a_depth_edge(resolution):
-    with gl.context():
+    with gl.current():
         frame, raw = _step_edge_frame(resolution)
         try:
             out = finish_ao(frame, "test", raw, resolution, {"blur_radius": 16, "blur_tolerance": 0.02})

@@ -234,16 +234,18 @@ def test_translation_and_scale_change_nothing_but_float_noise(offset, factor):
     # Everything reaching the GPU is camera-relative and the shader's tests are relative
     # to R or to depth, so it sees the same numbers to float32 rounding (1e-7 relative;
     # measured: identical when translated, <= 1.3e-6 when scaled, 1e-7 on average).
-    # A sample exactly on a comparison (R, a depth step) could flip at one pixel: 1e-4.
+    # A value exactly on a comparison (R, a depth step, the blur's plane tolerance) can
+    # flip at isolated pixels, by up to a neighbour's share of the blur: rare, and small.
     settings = {"ao_gtao.preset": "high"}
     base = render_layers(corner_scene(), LAYERS, settings).layers
     moved = render_layers(corner_scene(np.asarray(offset, dtype=float), factor), LAYERS,
                           {**settings, "ao_distance": RADIUS * factor}).layers
     d_ao = np.abs(moved["ao_gtao"] - base["ao_gtao"])
-    assert d_ao.max() < 1e-4 and d_ao.mean() < 1e-6
+    assert np.mean(d_ao > 1e-4) < 2e-3 and d_ao.max() < 0.02 and d_ao.mean() < 1e-5
     covered = base["depth"][..., 0] < 1e9
     assert np.array_equal(covered, moved["depth"][..., 0] < 1e9)
-    assert angle_deg(moved["bent_normal"][covered], base["bent_normal"][covered]).max() < 0.01
+    bent = angle_deg(moved["bent_normal"][covered], base["bent_normal"][covered])
+    assert np.mean(bent > 0.01) < 2e-3 and bent.max() < 1.0
 
 
 # -- (5) convergence --------------------------------------------------------------------

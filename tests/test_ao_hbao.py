@@ -10,15 +10,20 @@ import numpy as np
 import pytest
 
 from addon.core.passes.hbao import HBAOPass
+from addon.core.params import resolve
 from addon.core.render import render_layers
 from synthetic import quad, rotation_x, scene_of, translation
 from synthetic_ao import Corner, hbao_model, render_raw, uv_sphere
 
 RADIUS = 0.5  # AO distance of the corner tests; the wall (0.35) is lower, so some slices see its top
-# Settings that leave the plain horizon integral: no angle bias, W = 1 inside R, and no
-# blur (the blur mixes rows at different distances from the wall).
+# Settings that leave the plain horizon integral: no angle bias, W = 1 inside R, the
+# radius R itself, full resolution, and no blur (the blur mixes rows at different
+# distances from the wall). MODEL_SAMPLING: the parameters' default steps and directions,
+# which the model tests run with whatever the tuned presets choose.
 PLAIN = {"ao_distance": RADIUS, "ao_hbao.angle_bias_deg": 0.0, "ao_hbao.attenuation": False,
-         "ao_hbao.blur_radius": 0}
+         "ao_hbao.blur_radius": 0, "ao_hbao.radius_scale": 1.0, "ao_hbao.resolution": 1.0}
+MODEL_SAMPLING = {"ao_hbao.steps": HBAOPass.parameters["steps"].default,
+                  "ao_hbao.directions": HBAOPass.parameters["directions"].default}
 CORNER_ROWS = (0.07, 0.15, 0.26, 0.36)  # distances x < R from the wall whose rows are checked
 COLUMNS = slice(32, 128)  # the central 60% of the 160 columns: lines there leave the screen rarely
 MODEL_COLUMNS = np.linspace(36, 124, 5)
@@ -70,7 +75,7 @@ def corner_errors(corner, settings):
 def test_a_concave_corner_matches_the_horizon_integral(corner):
     _, chosen, expected, model = corner
     steps = HBAOPass.parameters["steps"].default
-    measured, errors, ao = corner_errors(corner, {})
+    measured, errors, ao = corner_errors(corner, MODEL_SAMPLING)
     spread = np.array([ao[row, COLUMNS].std() for row, _ in chosen])
     for (row, x), value, error, sd in zip(chosen, measured, errors, spread):
         # The continuous expectation (infinitely many steps) is what HBAO converges to.
@@ -103,8 +108,8 @@ def test_attenuation_and_angle_bias_follow_the_paper_and_only_lighten(corner, ex
     # as above); both can only remove occlusion.
     _, chosen, _, model = corner
     steps = HBAOPass.parameters["steps"].default
-    plain, _, _ = corner_errors(corner, {})
-    measured, _, ao = corner_errors(corner, extra)
+    plain, _, _ = corner_errors(corner, MODEL_SAMPLING)
+    measured, _, ao = corner_errors(corner, {**MODEL_SAMPLING, **extra})
     options = {"attenuation": extra.get("ao_hbao.attenuation", False),
                "angle_bias": np.radians(extra.get("ao_hbao.angle_bias_deg", 0.0))}
     for (row, x), value in zip(chosen, measured):
@@ -148,8 +153,9 @@ def test_moving_far_away_and_rescaling_changes_nothing_but_float_noise(scale):
     sphere = ((uv_sphere(0.3), translation(0.6, -0.5, 0.3)),)
     near = Corner(resolution=(96, 72), extra=sphere)
     far = Corner(resolution=(96, 72), extra=sphere, offset=(1e5, -2e5, 1e5), scale=scale)
-    a = render_layers(near.scene(), ["ao_hbao"], {"ao_distance": RADIUS}).layers["ao_hbao"]
-    b = render_layers(far.scene(), ["ao_hbao"], {"ao_distance": RADIUS * scale}).layers["ao_hbao"]
+    full = {"ao_hbao.resolution": 1.0}  # half resolution's min/max picks are tested elsewhere
+    a = render_layers(near.scene(), ["ao_hbao"], {"ao_distance": RADIUS, **full}).layers["ao_hbao"]
+    b = render_layers(far.scene(), ["ao_hbao"], {"ao_distance": RADIUS * scale, **full}).layers["ao_hbao"]
     assert np.array_equal(a == 0, b == 0)  # same coverage
     assert np.abs(a - b).max() < 1e-5
 
@@ -160,7 +166,8 @@ def test_presets_run_and_more_samples_do_not_increase_the_corner_error(corner):
         _, signed, _ = corner_errors(corner, {"ao_hbao.preset": preset})
         errors[preset] = float(np.mean(np.abs(signed)))
     names = list(HBAOPass.presets)
-    counts = [HBAOPass.presets[n]["directions"] * HBAOPass.presets[n]["steps"] for n in names]
+    resolved = [resolve("ao_hbao", HBAOPass.parameters, HBAOPass.presets, {"ao_hbao.preset": n}) for n in names]
+    counts = [v["directions"] * v["steps"] * v["resolution"] ** 2 for v in resolved]
     assert counts == sorted(counts)
     # Row means carry ~1e-3 of noise; more directions and steps may tie but not lose.
     for lower, higher in zip(names, names[1:]):

@@ -68,7 +68,8 @@ def test_ssao_reproduces_its_estimator_on_a_concave_corner():
     samples, noise_size, bias = 32, 4, 0.025
     result = render_layers(scene, ["ao_ssao", "depth", "normal"], {
         "ao_distance": RADIUS, "ao_ssao.samples": samples, "ao_ssao.blur_radius": 0,
-        "ao_ssao.noise_size": noise_size, "ao_ssao.bias": bias})
+        "ao_ssao.noise_size": noise_size, "ao_ssao.bias": bias, "ao_ssao.radius_scale": 1.0,
+        "ao_ssao.resolution": 1.0})
     depth = result.layers["depth"][..., 0].astype(np.float64)
     floor = (result.layers["normal"][..., 2] > 0.99) & (depth < 1e9)
     expected = expected_ssao(depth, scene.camera, camera_to_world, samples, noise_size, bias)

@@ -65,24 +65,38 @@ def gbuffer_agreement(ours: dict, reference: dict) -> dict:
     }
 
 
-def ao_errors(ours: np.ndarray, reference: np.ndarray, reference_depth: np.ndarray) -> dict:
+def ao_errors(ours: np.ndarray, reference: np.ndarray, reference_depth: np.ndarray,
+              reference_noise: np.ndarray | None = None) -> dict:
     """AO error statistics over covered pixels away from silhouettes.
 
     Silhouette pixels are left out: there a point sample and Cycles' filtered pixel may
     see different surfaces, which says nothing about the AO method.
+
+    ``reference_noise`` is half the difference of the reference's two independent
+    halves: its mean square is the variance of the reference's own error, which adds
+    to every mean square error measured against it. Subtracting it gives
+    ``rmse_vs_truth``, the RMSE against the noise-free truth (for anything whose error
+    is independent of the reference's noise), which still separates renders whose
+    error is near or below the reference's own.
     """
     mask = (reference_depth < COVERED_BELOW) & ~silhouettes(reference_depth)
     diff = (ours[mask] - reference[mask]).astype(np.float64)
     if diff.size == 0:
         return {"pixels": 0}
     magnitude = np.abs(diff)
+    mse = float(np.mean(diff**2))
+    extra = {}
+    if reference_noise is not None:
+        noise = reference_noise[mask].astype(np.float64)
+        extra["rmse_vs_truth"] = float(np.sqrt(max(0.0, mse - float(np.mean(noise**2)))))
     return {
         "pixels": int(diff.size),
         "mae": float(magnitude.mean()),
-        "rmse": float(np.sqrt(np.mean(diff**2))),
+        "rmse": float(np.sqrt(mse)),
         "bias": float(diff.mean()),
         "p99": float(np.percentile(magnitude, 99)),
         "share_over_0_1": float(np.mean(magnitude > 0.1)),
+        **extra,
     }
 
 

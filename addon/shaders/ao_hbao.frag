@@ -90,9 +90,11 @@ void main() {
     for (int d = 0; d < u_directions; ++d) {
         float theta = 2.0 * PI * (float(d) + rotation) / float(u_directions);
         vec2 line = vec2(cos(theta), sin(theta)) * radius_pixels;  // P to the radius, pixels
-        float line_pixels = length(line);
+        // A radius wider than the frame would put every step off screen (no AO at all
+        // for a huge AO distance): the walk is capped at the frame's diagonal, as GTAO's.
+        float line_pixels = min(length(line), length(u_size));
         if (line_pixels <= 1.0) continue;  // R inside P's own texel: nothing to resolve
-        vec2 unit = line / line_pixels;
+        vec2 unit = normalize(vec2(cos(theta), sin(theta)) * (radius_pixels / radius_pixels.x));  // free of R's magnitude
         // Ns steps spread evenly from one texel out to R, shifted by the per-pixel jitter.
         float step_pixels = (line_pixels - 1.0) / float(u_steps);
 

@@ -38,9 +38,13 @@ void main() {
     tangent = dot(tangent, tangent) > 1e-12 ? normalize(tangent) : normalize(cross(n, abs(n.x) < 0.9 ? vec3(1, 0, 0) : vec3(0, 1, 0)));
     mat3 tbn = mat3(tangent, cross(n, tangent), n);
 
+    // A kernel wider than the frame puts every sample off screen or behind the camera
+    // (no AO at all for a huge AO distance): it is capped at what the frame's diagonal
+    // spans at this depth, as GTAO's search is.
+    float radius = min(u_radius, length(u_size) / pixels_per_unit(depth));
     float occlusion = 0.0;
     for (int i = 0; i < u_samples; ++i) {
-        vec3 s = p + tbn * u_kernel[i] * u_radius;
+        vec3 s = p + tbn * u_kernel[i] * radius;
         if (!u_orthographic && s.z >= 0.0) continue;  // behind the camera: nothing to test
         vec2 q = project_to_pixel(s);
         if (any(lessThan(q, vec2(0.0))) || any(greaterThanEqual(q, u_size))) continue;
@@ -51,9 +55,9 @@ void main() {
         // this pixel's tangent plane: on a plane seen at a grazing angle, the depth of the
         // nearest texel centre alone would put half the kernel "inside" the plane itself.
         vec3 occluder = view_position(texel, scene_depth);
-        bool in_front = scene_depth <= -s.z - u_bias * u_radius;
-        bool above_plane = dot(occluder - p, n) > u_bias * u_radius;
-        float range = smoothstep(0.0, 1.0, u_radius / abs(depth - scene_depth));
+        bool in_front = scene_depth <= -s.z - u_bias * radius;
+        bool above_plane = dot(occluder - p, n) > u_bias * radius;
+        float range = smoothstep(0.0, 1.0, radius / abs(depth - scene_depth));
         occlusion += (in_front && above_plane) ? range : 0.0;
     }
     out_ao = 1.0 - occlusion / float(u_samples);

@@ -7,12 +7,20 @@
 // winding, which a mirrored (negative-determinant) instance inverts, hence v_winding.
 // A zero or non-finite interpolated normal (degenerate custom normals) falls back to
 // the geometric normal, oriented towards the viewer.
+//
+// The depth test runs on a logarithm of planar depth written here, not on the
+// projection's hyperbolic z: that z resolves depth z only to z^2 / near steps of the
+// depth buffer, so with a small clip start (Blender allows 1e-6) surfaces centimetres
+// apart z-fight at a few metres. log(z / near) / log(far / near) resolves every depth to
+// the same relative step, log(far / near) * 2^-24 (1.6e-6 for far / near = 1e12).
 
 in vec3 v_view_position;
 in vec3 v_view_normal;
 flat in float v_winding;
 
 uniform bool u_orthographic;
+uniform float u_near;           // clip start
+uniform float u_inv_log_range;  // 1 / log(clip end / clip start)
 
 layout(location = 0) out vec4 out_normal; // xyz: unit view-space shading normal; w: 1 = covered
 layout(location = 1) out float out_depth; // planar view depth (distance along -Z), > 0
@@ -33,4 +41,5 @@ void main() {
     }
     out_normal = vec4(n, 1.0);
     out_depth = -p.z;
+    gl_FragDepth = log(max(-p.z, u_near) / u_near) * u_inv_log_range;
 }

@@ -71,11 +71,13 @@ class GTAOPass(Pass):
     # what a depth buffer cannot see, so presets differ less in MAE than in bias, which
     # steps remove (slices only lower noise, which the blur takes). Half resolution is
     # 3.5x cheaper for a 5 % larger MAE.
+    # Tuned by scripts/tune_ao.py against Cycles (docs/measurements/tuning.md): each tier
+    # is the cheapest measured setting within its tolerance of the best score.
     presets = {
-        "low": {"slices": 2, "steps": 8, "resolution": 0.5, "blur_radius": 3},
-        "medium": {"slices": 3, "steps": 12, "resolution": 1.0, "blur_radius": 4},
-        "high": {"slices": 4, "steps": 16, "resolution": 1.0, "blur_radius": 4},
-        "ultra": {"slices": 8, "steps": 32, "resolution": 1.0, "blur_radius": 4},
+        "low": {"blur_tolerance": 0.005, "steps": 8, "resolution": 0.5, "blur_radius": 0},
+        "medium": {"blur_tolerance": 0.005, "slices": 4, "blur_radius": 1},
+        "high": {"blur_tolerance": 0.005, "slices": 6, "steps": 16, "blur_radius": 1},
+        "ultra": {"blur_tolerance": 0.005, "slices": 12, "steps": 24, "blur_radius": 1},
     }
 
     def run(self, frame: Frame) -> None:

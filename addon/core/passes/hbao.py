@@ -42,11 +42,13 @@ class HBAOPass(Pass):
         "attenuation": Param(True, doc="weight occlusion by 1 - r^2/R^2 (off: full weight inside the radius)"),
         **SHARED_PARAMETERS,
     }
+    # Tuned by scripts/tune_ao.py against Cycles (docs/measurements/tuning.md): each tier
+    # is the cheapest measured setting within its tolerance of the best score.
     presets = {
-        "low": {"directions": 4, "steps": 4, "resolution": 0.5, "blur_radius": 4},
-        "medium": {"directions": 8, "steps": 6, "resolution": 1.0, "blur_radius": 4},
-        "high": {"directions": 12, "steps": 8, "resolution": 1.0, "blur_radius": 7},
-        "ultra": {"directions": 16, "steps": 12, "resolution": 1.0, "blur_radius": 7},
+        "low": {"radius_scale": 2.0, "angle_bias_deg": 7.5, "blur_tolerance": 0.005, "directions": 3, "resolution": 0.5, "blur_radius": 0},
+        "medium": {"radius_scale": 2.0, "angle_bias_deg": 7.5, "blur_tolerance": 0.005, "steps": 12, "directions": 6, "resolution": 0.5, "blur_radius": 1},
+        "high": {"radius_scale": 2.0, "angle_bias_deg": 7.5, "blur_tolerance": 0.005, "steps": 12, "directions": 12, "blur_radius": 1},
+        "ultra": {"radius_scale": 2.0, "angle_bias_deg": 7.5, "blur_tolerance": 0.005, "steps": 16, "directions": 12, "blur_radius": 1},
     }
 
     def run(self, frame: Frame) -> None:

@@ -45,11 +45,13 @@ class SSAOPass(Pass):
         "noise_size": Param(4, 1, 64, "side of the tiled rotation pattern, in pixels"),
         **SHARED_PARAMETERS,
     }
+    # Tuned by scripts/tune_ao.py against Cycles (docs/measurements/tuning.md): each tier
+    # is the cheapest measured setting within its tolerance of the best score.
     presets = {
-        "low": {"samples": 8, "resolution": 0.5, "blur_radius": 4},
-        "medium": {"samples": 16, "resolution": 1.0, "blur_radius": 4},
-        "high": {"samples": 32, "resolution": 1.0, "blur_radius": 7},
-        "ultra": {"samples": 64, "resolution": 1.0, "blur_radius": 7},
+        "low": {"radius_scale": 2.0, "bias": 0.00625, "blur_tolerance": 0.005, "samples": 8, "resolution": 0.5, "blur_radius": 0},
+        "medium": {"radius_scale": 2.0, "bias": 0.00625, "blur_tolerance": 0.005, "samples": 12, "resolution": 0.5, "blur_radius": 0},
+        "high": {"radius_scale": 2.0, "bias": 0.00625, "blur_tolerance": 0.005, "resolution": 0.5, "blur_radius": 3},
+        "ultra": {"radius_scale": 2.0, "bias": 0.00625, "blur_radius": 4, "blur_tolerance": 0.005},
     }
 
     def run(self, frame: Frame) -> None:

@@ -1,0 +1,445 @@
+"""``gilayers bench``: every AO method against Cycles, error against time.
+
+Why it exists: a method, a preset or a change to a shader is only better if it buys
+lower error for its time, measured the same way on the same scenes. For each scene
+(built in code, ``scenes.AO_SCENES``, or any .blend) this renders a high-sample Cycles
+reference once (two seeds, cached in ``build/reference/``), then every AO layer the
+pass graph offers (``ao_*``, so a new method joins by existing) at every preset, or at
+a sweep of rays per pixel for ray-traced methods (``*_rt``), and Cycles' own AO pass at
+1 ... 1024 samples as the peer. It reports:
+
+* time: the median of repeated runs, per pass and for the whole frame, each pass timed
+  after ``glFinish`` (GL work done, read-back included); extraction from Blender is
+  timed on its own; Cycles: its render time;
+* error against the reference over covered pixels away from silhouettes: MAE, bias,
+  RMSE, the RMSE against the truth (the reference's own noise variance, measured from
+  the difference of its two halves, subtracted: what lets peers near the reference's
+  sample count be judged at all), the 99th percentile and the share off by > 0.1;
+* scaling (``--scaling``): time against pixels, samples and triangles (10k ... 4M),
+  with the fitted exponent, so a change in complexity shows as a change of slope.
+
+Everything expensive is cached and the run resumes where it stopped: references in
+``build/reference/``, Cycles peers and every measured row under
+``build/bench/cache/`` (rows keyed by a hash of the code and shaders, so a change
+re-measures). Output in ``--out-dir``: ``bench.json`` (everything; ``--tables-from``
+re-renders its tables), ``bench.md``, ``error_time.png`` (error against time, log time
+axis, each method's Pareto front) and ``contact_sheet.png`` (AO and signed error maps).
+``--publish`` copies them to ``docs/measurements/`` and replaces the README's table.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import platform
+import re
+import statistics
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+from ..core import exr, gl
+from ..core.compare import COVERED_BELOW, ao_errors, silhouettes, split_noise_mae
+from ..core.errors import GILayersError
+from ..core.bench_report import markdown, plot, publish
+from ..core.figures import error_colors, labelled_grid
+from ..core.params import PRESET_NAMES
+from ..core.passes import GRAPH
+from ..core.preview import write_png
+from ..core.render import render_layers
+from . import reference, scenes
+from .extract import extract
+
+ROOT = Path(__file__).resolve().parents[2]
+REFERENCE_DIR = ROOT / "build" / "reference"
+CACHE_DIR = ROOT / "build" / "bench" / "cache"
+DEFAULT_PEERS = (1, 4, 16, 64, 256, 1024)
+SHEET_PEER = 16  # the Cycles sample count shown on the contact sheet
+
+
+# -- what is measured -----------------------------------------------------------------
+
+
+def ao_methods() -> list[str]:
+    """The AO layers of the pass graph: a new ``ao_*`` layer is benchmarked unasked."""
+    return [name for name in GRAPH.layer_specs if name.startswith("ao_")]
+
+
+def is_ray_traced(layer: str) -> bool:
+    return layer.endswith("_rt") and "samples" in GRAPH.producer[layer].parameters
+
+
+def sweep(layer: str, max_rays: int = 256) -> list[tuple[str, dict]]:
+    """(label, settings) of the points measured for ``layer``: its presets, or for a
+    ray-traced method rays per pixel in powers of two (its convergence is the point)."""
+    if is_ray_traced(layer):
+        param = GRAPH.producer[layer].parameters["samples"]
+        lo = max(1, int(param.minimum or 1))
+        hi = min(int(param.maximum or max_rays), max_rays)
+        counts = [n for n in (2 ** k for k in range(0, 21)) if lo <= n <= hi]
+        return [(f"{n} ray{'s' if n > 1 else ''}", {f"{layer}.samples": n}) for n in counts]
+    return [(name, {f"{layer}.preset": name}) for name in PRESET_NAMES]
+
+
+def default_point(layer: str, points: list[tuple[str, dict]]) -> str:
+    """The point a user gets without asking: medium, or the sweep point nearest the
+    medium preset's ray count."""
+    labels = [label for label, _ in points]
+    if "medium" in labels:
+        return "medium"
+    medium = GRAPH.producer[layer].presets.get("medium", {}).get("samples")
+    if medium is None:
+        return labels[len(labels) // 2]
+    return min(points, key=lambda p: abs(math.log(p[1][f"{layer}.samples"] / medium)))[0]
+
+
+@dataclass
+class Source:
+    """A scene to measure: a built-in builder or a .blend file."""
+
+    name: str
+    blend: Path | None = None
+
+    @property
+    def key(self) -> str:
+        """Cache key: the name, and for a file its size and modification time."""
+        if self.blend is None:
+            return self.name
+        st = self.blend.stat()
+        digest = hashlib.sha1(f"{self.blend.resolve()}:{st.st_size}:{st.st_mtime_ns}".encode()).hexdigest()[:8]
+        return f"{self.name}-{digest}"
+
+    def load(self, resolution: tuple[int, int]):
+        if self.blend is None:
+            scene = scenes.build(self.name)
+        else:
+            bpy.ops.wm.open_mainfile(filepath=str(self.blend.resolve()))
+            scene = bpy.context.scene
+        scenes.set_resolution(scene, *resolution)
+        return scene
+
+
+def sources(names: list[str], blends: list[Path]) -> list[Source]:
+    out = [Source(n) for n in names]
+    for path in blends:
+        if not path.is_file():
+            raise GILayersError(f".blend file {path} does not exist")
+        out.append(Source(path.stem, path))
+    return out
+
+
+# -- caches -----------------------------------------------------------------------------
+
+
+def code_hash() -> str:
+    """Hash of the core and shaders: a cached row is reused only for identical code."""
+    h = hashlib.sha1()
+    for base in (ROOT / "addon" / "core", ROOT / "addon" / "shaders"):
+        for path in sorted(base.rglob("*")):
+            if path.is_file() and path.suffix in (".py", ".glsl", ".frag", ".vert", ".comp"):
+                h.update(str(path.relative_to(ROOT)).encode())
+                h.update(path.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def _safe(label: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", label)
+
+
+def cached_reference(source: Source, scene, samples: int) -> tuple[dict, dict]:
+    """Cycles' depth and AO as the mean of two ``samples``-spp renders with different
+    seeds, and half their difference, whose mean square is the mean's own noise
+    variance; rendered once per scene, size and sample count."""
+    w, h = scene.render.resolution_x, scene.render.resolution_y
+    path = REFERENCE_DIR / f"{source.key}_{w}x{h}_2x{samples}spp.exr"
+    meta = path.with_suffix(".json")
+    if path.exists() and meta.exists():
+        channels = exr.read_channels(path)
+        if "ViewLayer.AONoise.V" in channels:  # older caches lack the noise image
+            return ({"depth": channels["ViewLayer.Depth.Z"], "ao": channels["ViewLayer.AO.V"],
+                     "noise": channels["ViewLayer.AONoise.V"]}, json.loads(meta.read_text()))
+    first, report_a = reference.render_reference(scene, scene.view_layers[0], samples, seed=1)
+    second, report_b = reference.render_reference(scene, scene.view_layers[0], samples, seed=2)
+    depth, a, b = first["depth"][..., 0], first["ao"][..., 0], second["ao"][..., 0]
+    info = {"samples": 2 * samples, "render_seconds": report_a["render_seconds"] + report_b["render_seconds"],
+            "noise_mae": split_noise_mae(a, b, depth)}
+    layers = {"depth": depth, "ao": (a + b) / 2, "noise": (a - b) / 2}
+    REFERENCE_DIR.mkdir(parents=True, exist_ok=True)
+    with exr.atomic_paths(path, meta) as (tmp_exr, tmp_json):
+        exr.write_multilayer(tmp_exr, {"ViewLayer.Depth.Z": layers["depth"], "ViewLayer.AO.V": layers["ao"],
+                                       "ViewLayer.AONoise.V": layers["noise"]})
+        exr.write_json(tmp_json, info)
+    return layers, info
+
+
+def cached_peer(source: Source, scene, samples: int) -> tuple[np.ndarray, float]:
+    """Cycles' AO at ``samples`` spp (a seed of its own) and its render time."""
+    w, h = scene.render.resolution_x, scene.render.resolution_y
+    folder = CACHE_DIR / f"{source.key}_{w}x{h}"
+    path = folder / f"cycles_{samples}spp.exr"
+    meta = path.with_suffix(".json")
+    if path.exists() and meta.exists():
+        return exr.read_channels(path)["ViewLayer.AO.V"], json.loads(meta.read_text())["render_seconds"]
+    layers, report = reference.render_reference(scene, scene.view_layers[0], samples, seed=100 + samples)
+    folder.mkdir(parents=True, exist_ok=True)
+    with exr.atomic_paths(path, meta) as (tmp_exr, tmp_json):
+        exr.write_multilayer(tmp_exr, {"ViewLayer.AO.V": layers["ao"][..., 0]})
+        exr.write_json(tmp_json, {"render_seconds": report["render_seconds"], "seed": report["seed"]})
+    return layers["ao"][..., 0], report["render_seconds"]
+
+
+# -- measuring --------------------------------------------------------------------------
+
+
+_warm: set[str] = set()
+
+
+def time_layer(arrays, layer: str, settings: dict, repeat: int) -> tuple[np.ndarray, dict]:
+    """Render ``layer`` ``repeat`` times (after one untimed run per layer and process,
+    which compiles its shaders); returns the last image and the median timings."""
+    if layer not in _warm:
+        render_layers(arrays, [layer], settings)
+        _warm.add(layer)
+    runs = [render_layers(arrays, [layer], settings) for _ in range(max(1, repeat))]
+    per_pass = {p["name"]: statistics.median(next(q["seconds"] for q in r.report["passes"] if q["name"] == p["name"])
+                                             for r in runs) for p in runs[0].report["passes"]}
+    frame = statistics.median(sum(p["seconds"] for p in r.report["passes"]) for r in runs)
+    own = GRAPH.producer[layer].name
+    return runs[-1].layers[layer][..., 0], {"frame_s": frame, "ao_s": per_pass[own], "passes_s": per_pass,
+                                           "runs": len(runs)}
+
+
+def error_image(ao: np.ndarray, ref: dict) -> np.ndarray:
+    """Signed error where compared (covered, off silhouettes), NaN elsewhere."""
+    depth = ref["depth"]
+    mask = (depth < COVERED_BELOW) & ~silhouettes(depth)
+    return np.where(mask, ao - ref["ao"], np.nan).astype(np.float32)
+
+
+class Progress:
+    """One line per measurement on stderr: count, what, result, elapsed time."""
+
+    def __init__(self, total: int):
+        self.total, self.done, self.started = total, 0, time.perf_counter()
+
+    def step(self, what: str, result: str = "") -> None:
+        self.done += 1
+        elapsed = time.perf_counter() - self.started
+        print(f"[{self.done}/{self.total} {elapsed / 60:5.1f} min] {what}{': ' + result if result else ''}",
+              file=sys.stderr, flush=True)
+
+
+def bench_source(source: Source, args, methods: list[str], progress: Progress, code: str):
+    """All rows of one scene, the scene's facts, and the contact sheet's tiles."""
+    scene = source.load(args.resolution)
+    w, h = args.resolution
+    extraction = []
+    for _ in range(max(1, min(args.repeat, 3))):
+        t0 = time.perf_counter()
+        arrays = extract(scene)
+        extraction.append(time.perf_counter() - t0)
+    ref, ref_info = cached_reference(source, scene, args.reference_samples)
+    if ao_errors(ref["ao"], ref["ao"], ref["depth"])["pixels"] == 0:
+        raise GILayersError(f"{source.name}: at {w}x{h} no pixel is covered and off silhouettes, so nothing can be "
+                            "compared; use a larger --resolution")
+    progress.step(f"{source.name} reference", f"{ref_info['samples']} spp, noise MAE {ref_info['noise_mae']:.4f}")
+    rows, tiles = [], [("reference", np.repeat(ref["ao"][..., None], 3, -1))]
+    folder = CACHE_DIR / f"{source.key}_{w}x{h}"
+    folder.mkdir(parents=True, exist_ok=True)
+    for layer in methods:
+        points = sweep(layer, args.max_rays)
+        shown = default_point(layer, points)
+        for label, settings in points:
+            cache = folder / f"{layer}_{_safe(label)}_{code}.json"
+            image = folder / f"{layer}_{_safe(label)}_{code}.exr"
+            needs_image = label == shown
+            if cache.exists() and not args.fresh and (not needs_image or image.exists()):
+                row = json.loads(cache.read_text())
+                ao = exr.read_channels(image)["ViewLayer.AO.V"] if needs_image else None
+            else:
+                ao, timing = time_layer(arrays, layer, settings, args.repeat)
+                row = {"scene": source.name, "method": layer, "point": label, "settings": settings, **timing,
+                       **ao_errors(ao, ref["ao"], ref["depth"], ref["noise"])}
+                with exr.atomic_paths(cache, *([image] if needs_image else [])) as tmp:
+                    exr.write_json(tmp[0], row)
+                    if needs_image:
+                        exr.write_multilayer(tmp[1], {"ViewLayer.AO.V": ao})
+            rows.append(row)
+            if needs_image:
+                tiles += [(f"{layer} {label}", np.repeat(ao[..., None], 3, -1)),
+                          (f"{layer} error", error_colors(error_image(ao, ref)))]
+            progress.step(f"{source.name} {layer} {label}",
+                          f"MAE {row['mae']:.4f} bias {row['bias']:+.4f} frame {row['frame_s'] * 1e3:.1f} ms")
+    for spp in args.peer_samples:
+        ao, seconds = cached_peer(source, scene, spp)
+        row = {"scene": source.name, "method": "cycles", "point": f"{spp} spp", "frame_s": seconds, "ao_s": seconds,
+               "passes_s": {"cycles": seconds}, "samples": spp, **ao_errors(ao, ref["ao"], ref["depth"], ref["noise"])}
+        rows.append(row)
+        if spp == SHEET_PEER:
+            tiles += [(f"Cycles {spp} spp", np.repeat(ao[..., None], 3, -1)),
+                      ("Cycles error", error_colors(error_image(ao, ref)))]
+        progress.step(f"{source.name} cycles {spp} spp", f"MAE {row['mae']:.4f} {seconds:.1f} s")
+    info = {"scene": source.name, "blend": str(source.blend) if source.blend else None,
+            "triangles": arrays.triangle_count, "ao_distance": arrays.ao_distance,
+            "extraction_s": statistics.median(extraction), "reference_samples": ref_info["samples"],
+            "reference_seconds": ref_info["render_seconds"], "reference_noise_mae": ref_info["noise_mae"]}
+    return rows, info, tiles
+
+
+# -- scaling ----------------------------------------------------------------------------
+
+
+def count_parameter(layer: str) -> str | None:
+    """The parameter that sets how many samples a method takes per pixel."""
+    params = GRAPH.producer[layer].parameters
+    return next((n for n in ("samples", "slices", "directions") if n in params), None)
+
+
+def triangle_scene(triangles: int, resolution):
+    """A displaced grid of about ``triangles`` triangles filling the frame, for the
+    triangle axis: the same image at every count, only the mesh gets finer."""
+    scene = scenes.empty_file()
+    scenes._ao_world(scene, 0.5)
+    scenes.set_resolution(scene, *resolution)
+    n = max(2, int(round(math.sqrt(triangles / 2))))
+    terrain = scenes.grid_mesh("Terrain", n, n, (6.0, 6.0), triangles=True,
+                               height=lambda x, y: 0.4 * np.sin(2.1 * x) * np.cos(1.7 * y) + 0.15 * np.sin(7 * x + 3 * y))
+    scenes.link(scene, "Terrain", terrain)
+    scenes.add_camera(scene, (0.0, -5.0, 3.5), (0.0, 0.0, 0.0), lens=30)
+    return scene
+
+
+def bench_scaling(args, methods: list[str], first: Source, progress: Progress) -> list[dict]:
+    """Time against pixels (first scene), samples per pixel (first scene) and
+    triangles (a grid); each at the methods' default points unless that is the axis."""
+    rows = []
+    defaults = {m: dict(sweep(m, args.max_rays))[default_point(m, sweep(m, args.max_rays))] for m in methods}
+    w, h = args.resolution
+    scene = first.load(args.resolution)
+    for factor in (0.25, 0.5, 1.0):
+        size = (max(1, round(w * factor)), max(1, round(h * factor)))
+        scenes.set_resolution(scene, *size)
+        arrays = extract(scene)
+        for m in methods:
+            _, t = time_layer(arrays, m, defaults[m], args.repeat)
+            rows.append({"axis": "pixels", "method": m, "x": size[0] * size[1], "frame_s": t["frame_s"],
+                         "ao_s": t["ao_s"], "gbuffer_s": t["passes_s"].get("gbuffer", 0.0)})
+            progress.step(f"scaling pixels {size[0]}x{size[1]} {m}", f"{t['ao_s'] * 1e3:.1f} ms")
+    scenes.set_resolution(scene, w, h)
+    arrays = extract(scene)
+    for m in methods:
+        name = count_parameter(m)
+        if name is None:
+            continue
+        param = GRAPH.producer[m].parameters[name]
+        for n in (1, 2, 4, 8, 16, 32):
+            if (param.minimum is not None and n < param.minimum) or (param.maximum is not None and n > param.maximum):
+                continue
+            _, t = time_layer(arrays, m, {**defaults[m], f"{m}.{name}": n}, args.repeat)
+            rows.append({"axis": f"samples ({name})", "method": m, "x": n, "frame_s": t["frame_s"], "ao_s": t["ao_s"],
+                         "gbuffer_s": t["passes_s"].get("gbuffer", 0.0)})
+            progress.step(f"scaling {name}={n} {m}", f"{t['ao_s'] * 1e3:.1f} ms")
+    for count in args.scaling_triangles:
+        scene = triangle_scene(count, args.resolution)
+        t0 = time.perf_counter()
+        arrays = extract(scene)
+        extraction = time.perf_counter() - t0
+        for m in methods:
+            _, t = time_layer(arrays, m, defaults[m], args.repeat)
+            rows.append({"axis": "triangles", "method": m, "x": arrays.triangle_count, "frame_s": t["frame_s"],
+                         "ao_s": t["ao_s"], "gbuffer_s": t["passes_s"].get("gbuffer", 0.0),
+                         "extraction_s": extraction})
+            progress.step(f"scaling {arrays.triangle_count:,} triangles {m}",
+                          f"G-buffer {t['passes_s'].get('gbuffer', 0) * 1e3:.1f} ms, extraction {extraction * 1e3:.0f} ms")
+    return rows
+
+
+# -- what the run ran on ------------------------------------------------------------
+
+
+def machine() -> dict:
+    """What the numbers were measured on."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "system": platform.platform(), "gl": gl.renderer_info(),
+            "blender": bpy.app.version_string, "python": platform.python_version()}
+
+
+# -- entry point ------------------------------------------------------------------------
+
+
+def _ints(text: str, what: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise GILayersError(f"{what}: expected comma-separated whole numbers, got {text!r}") from None
+    if any(v < 1 for v in values):
+        raise GILayersError(f"{what}: every value must be at least 1, got {text!r}")
+    return values
+
+
+def main(args) -> int:
+    methods = args.methods.split(",") if args.methods else ao_methods()
+    unknown = [m for m in methods if m not in ao_methods()]
+    if unknown:
+        raise GILayersError(f"unknown AO method(s) {', '.join(unknown)}; available: {', '.join(ao_methods())}")
+    args.peer_samples = _ints(args.peer_samples, "--peer-samples")
+    args.scaling_triangles = _ints(args.scaling_triangles, "--scaling-triangles")
+    if args.reference_samples < 1 or args.repeat < 1:
+        raise GILayersError("--reference-samples and --repeat must be at least 1")
+    names = list(scenes.AO_SCENES) if args.scenes is None else [n for n in args.scenes.split(",") if n]
+    for name in names:
+        if name not in scenes.SCENES:
+            raise GILayersError(f"unknown scene {name!r}; available: {', '.join(scenes.SCENES)}")
+    todo = sources(names, args.blend)
+    if not todo:
+        raise GILayersError("no scenes to measure: give --scenes or --blend")
+    w, h = args.resolution
+    out_dir = args.out_dir or ROOT / "build" / "bench" / f"{w}x{h}"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    per_scene = 1 + sum(len(sweep(m, args.max_rays)) for m in methods) + len(args.peer_samples)
+    scaling_steps = 0
+    if args.scaling:
+        scaling_steps = len(methods) * (3 + len(args.scaling_triangles)) + sum(
+            len([n for n in (1, 2, 4, 8, 16, 32) if count_parameter(m)]) for m in methods)
+    progress = Progress(per_scene * len(todo) + scaling_steps)
+    print(f"gilayers bench: {len(todo)} scene(s) at {w}x{h}, methods {', '.join(methods)}, Cycles peers "
+          f"{', '.join(map(str, args.peer_samples))} spp, reference 2x{args.reference_samples} spp", file=sys.stderr)
+    code = code_hash()
+    rows, infos, sheet = [], [], []
+    for source in todo:
+        scene_rows, info, tiles = bench_source(source, args, methods, progress, code)
+        rows += scene_rows
+        infos.append(info)
+        sheet.append((source.name, tiles))
+    scaling = bench_scaling(args, methods, todo[0], progress) if args.scaling else []
+    command = "gilayers bench " + " ".join(sys.argv[sys.argv.index("bench") + 1:] if "bench" in sys.argv else [])
+    report = {"command": command.strip(), "date": time.strftime("%Y-%m-%d"), "machine": machine(), "resolution": [w, h],
+              "code": code, "rows": rows, "scenes": infos, "scaling": scaling,
+              "seconds": time.perf_counter() - progress.started}
+    with exr.atomic_paths(out_dir / "bench.json", out_dir / "bench.md", out_dir / "error_time.png",
+                          out_dir / "contact_sheet.png") as (tmp_json, tmp_md, tmp_plot, tmp_sheet):
+        exr.write_json(tmp_json, report)
+        Path(tmp_md).write_text(markdown(report) + "\n")
+        write_png(tmp_plot, plot(report))
+        write_png(tmp_sheet, labelled_grid(sheet, tile_width=min(320, w), title=(
+            f"AO at each method's default and Cycles {SHEET_PEER} spp; error = method - reference "
+            f"(red: too light, blue: too dark, full at 0.25; grey: not compared)")))
+    print(markdown(report))
+    if args.publish:
+        publish(report, out_dir)
+    print(f"wrote {out_dir}/bench.json, bench.md, error_time.png, contact_sheet.png in "
+          f"{report['seconds'] / 60:.1f} min", file=sys.stderr)
+    return 0

@@ -1,0 +1,150 @@
+"""The bench's tables, plot and README block, from a run's JSON report (no bpy).
+
+Kept apart from ``addon/blender/bench.py`` (which measures, in Blender) so that
+``gilayers bench --tables-from FILE`` re-renders a saved run without starting Blender,
+and its output is the tables alone.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+from pathlib import Path
+
+import numpy as np
+
+from .errors import GILayersError
+from .figures import error_time_plot, pareto_front
+
+ROOT = Path(__file__).resolve().parents[2]
+README_BEGIN, README_END = "<!-- bench:begin -->", "<!-- bench:end -->"
+
+
+def slope(xs, ys) -> float:
+    """Exponent k of time ~ x^k: least squares on logarithms."""
+    lx, ly = np.log(np.asarray(xs, float)), np.log(np.maximum(np.asarray(ys, float), 1e-9))
+    return float(np.polyfit(lx, ly, 1)[0]) if len(xs) > 1 else float("nan")
+
+
+def _order(rows):
+    keys = list(dict.fromkeys((r["method"], r["point"]) for r in rows))
+    return sorted(keys, key=lambda k: k[0] == "cycles")
+
+
+def summary_rows(rows) -> list[dict]:
+    """Each method and point: errors averaged over the scenes, times their medians."""
+    out = []
+    for method, point in _order(rows):
+        rs = [r for r in rows if r["method"] == method and r["point"] == point]
+        mean = lambda key: statistics.mean(r[key] for r in rs)  # noqa: E731
+        out.append({"method": method, "point": point, "scenes": len(rs),
+                    **{k: mean(k) for k in ("mae", "bias", "rmse", "rmse_vs_truth", "p99", "share_over_0_1")},
+                    "frame_s": statistics.median(r["frame_s"] for r in rs),
+                    "ao_s": statistics.median(r["ao_s"] for r in rs)})
+    return out
+
+
+def _ms(seconds: float) -> str:
+    return f"{seconds * 1e3:,.1f}" if seconds < 10 else f"{seconds * 1e3:,.0f}"
+
+
+def markdown(report: dict) -> str:
+    rows, scene_info = report["rows"], report["scenes"]
+    summary = summary_rows(rows)
+    fronts = set()  # (method, point) on its method's Pareto front of MAE against frame time
+    for method in dict.fromkeys(s["method"] for s in summary):
+        ss = [s for s in summary if s["method"] == method]
+        fronts |= {(method, ss[i]["point"]) for i in pareto_front([(s["frame_s"], s["mae"]) for s in ss])}
+    lines = ["| method | point | MAE | bias | RMSE | RMSE vs truth | p99 | >0.1 | frame ms | AO pass ms | Pareto |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|:-:|"]
+    for s in summary:
+        lines.append(f"| {s['method']} | {s['point']} | {s['mae']:.4f} | {s['bias']:+.4f} | {s['rmse']:.4f} | "
+                     f"{s['rmse_vs_truth']:.4f} | {s['p99']:.3f} | {100 * s['share_over_0_1']:.1f}% | "
+                     f"{_ms(s['frame_s'])} | {_ms(s['ao_s'])} | {'●' if (s['method'], s['point']) in fronts else ''} |")
+    lines += ["", "| scene | triangles | AO distance | extraction ms | reference | reference noise (MAE) |",
+              "|---|---:|---:|---:|---|---:|"]
+    for s in scene_info:
+        lines.append(f"| {s['scene']} | {s['triangles']:,} | {s['ao_distance']:.4g} | {_ms(s['extraction_s'])} | "
+                     f"{s['reference_samples']} spp, {s['reference_seconds']:.1f} s | {s['reference_noise_mae']:.4f} |")
+    scaling = report.get("scaling") or []
+    if scaling:
+        # Triangles: the whole frame, since a ray-traced method's acceleration structure
+        # is built by passes of its own; otherwise the method's own pass.
+        lines += ["", "| axis | what | timed | x: ms | exponent |", "|---|---|---|---|---:|"]
+
+        def line(axis, what, timed, rs, key):
+            cells = ", ".join(f"{r['x']:,}: {_ms(r[key])}" for r in rs)
+            lines.append(f"| {axis} | {what} | {timed} | {cells} | {slope([r['x'] for r in rs], [r[key] for r in rs]):.2f} |")
+
+        for axis in dict.fromkeys(r["axis"] for r in scaling):
+            for method in dict.fromkeys(r["method"] for r in scaling if r["axis"] == axis):
+                rs = [r for r in scaling if r["axis"] == axis and r["method"] == method]
+                line(axis, method, *(("frame", rs, "frame_s") if axis == "triangles" else ("AO pass", rs, "ao_s")))
+            first = [r for r in scaling if r["axis"] == axis and r["method"] == scaling[0]["method"]]
+            if axis in ("pixels", "triangles"):
+                line(axis, "G-buffer", "pass", first, "gbuffer_s")
+            if axis == "triangles":
+                line(axis, "extraction", "extract()", first, "extraction_s")
+    lines += ["", "| scene | method | point | MAE | bias | RMSE | RMSE vs truth | p99 | >0.1 | frame ms | AO pass ms |",
+              "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r['scene']} | {r['method']} | {r['point']} | {r['mae']:.4f} | {r['bias']:+.4f} | "
+                     f"{r['rmse']:.4f} | {r['rmse_vs_truth']:.4f} | {r['p99']:.3f} | {100 * r['share_over_0_1']:.1f}% | "
+                     f"{_ms(r['frame_s'])} | {_ms(r['ao_s'])} |")
+    return "\n".join(lines)
+
+
+def machine_line(report: dict) -> str:
+    m = report["machine"]
+    return (f"{m['cores']}-core {m['cpu']}, {m['gl']['GL_RENDERER']} ({m['gl']['GL_VERSION']}), "
+            f"Blender {m['blender']}, {report['date']}")
+
+
+def plot(report: dict) -> np.ndarray:
+    series = {}
+    for s in summary_rows(report["rows"]):
+        series.setdefault(s["method"], []).append((s["frame_s"], s["mae"], s["point"]))
+    w, h = report["resolution"]
+    note = f"{w}x{h}, mean MAE over\n{len(report['scenes'])} scenes, median time\n{machine_line(report).split(',')[0]}"
+    return error_time_plot(series, f"AO error against Cycles' reference vs time per frame ({w}x{h})", note=note)
+
+
+def publish(report: dict, out_dir: Path) -> None:
+    """The run's tables and figures into docs/measurements/, its summary into README."""
+    docs = ROOT / "docs" / "measurements"
+    docs.mkdir(parents=True, exist_ok=True)
+    for name in ("error_time.png", "contact_sheet.png"):
+        if (out_dir / name).exists():
+            (docs / f"bench_{name}").write_bytes((out_dir / name).read_bytes())
+    (docs / "bench.json").write_text(json.dumps(report, indent=1))
+    w, h = report["resolution"]
+    (docs / "bench.md").write_text(
+        f"# AO methods against Cycles: `gilayers bench`\n\n{report['command']}\n\n"
+        f"{w}x{h}. Machine: {machine_line(report)}.\n\n{markdown(report)}\n")
+    summary = markdown(report).split("\n\n")[0]
+    block = (f"{README_BEGIN}\nMeasured with `{report['command']}` at {w}x{h} on {machine_line(report)}; "
+             f"errors are means over the {len(report['scenes'])} scenes, times medians (frame: every pass with GL "
+             f"work finished, read-back included; Cycles: its render time). Full tables, per scene and scaling: "
+             f"[docs/measurements/bench.md](docs/measurements/bench.md).\n\n{summary}\n\n"
+             f"![error against time](docs/measurements/bench_error_time.png)\n\n"
+             f"![AO and error maps](docs/measurements/bench_contact_sheet.png)\n{README_END}")
+    readme = ROOT / "README.md"
+    text = readme.read_text()
+    if README_BEGIN in text and README_END in text:
+        start, end = text.index(README_BEGIN), text.index(README_END) + len(README_END)
+        text = text[:start] + block + text[end:]
+    else:
+        text = text.rstrip() + "\n\n" + block + "\n"
+    readme.write_text(text)
+
+
+
+def tables_from(path: Path, publish_too: bool) -> int:
+    """``gilayers bench --tables-from``: print a saved run's tables (and publish them)."""
+    if not path.is_file():
+        raise GILayersError(f"{path} does not exist")
+    report = json.loads(path.read_text())
+    print(markdown(report))
+    if publish_too:
+        publish(report, path.parent)
+    return 0
