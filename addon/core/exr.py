@@ -19,6 +19,7 @@ from typing import Iterable
 
 import numpy as np
 
+from . import openexr
 from .errors import GILayersError, OutputError
 
 
@@ -26,7 +27,8 @@ def _openimageio():
     """OpenImageIO from the environment, or the copy bundled inside Blender.
 
     Blender ships OIIO's Python module outside ``sys.path``; when running inside
-    Blender (``bpy`` already imported) that copy is used rather than failing.
+    Blender (``bpy`` already imported) that copy is used rather than failing. Where
+    there is none, ``_openimageio_or_none`` lets EXRs go through ``openexr`` instead.
     """
     try:
         import OpenImageIO
@@ -43,6 +45,14 @@ def _openimageio():
                 import OpenImageIO
                 return OpenImageIO
     raise GILayersError("OpenImageIO is not importable; run scripts/setup (pip package 'OpenImageIO')")
+
+
+def _openimageio_or_none():
+    """OpenImageIO where it can be had, else None (the EXR functions then use ``openexr``)."""
+    try:
+        return _openimageio()
+    except (GILayersError, ImportError):  # ImportError: a copy that is there but broken
+        return None
 
 
 def check_output_path(path: str | os.PathLike, suffixes: Iterable[str] = (".exr",)) -> Path:
@@ -112,9 +122,10 @@ def write_multilayer(path: str | os.PathLike, channels: dict[str, np.ndarray], m
     """Write float32 channels ``{'ViewLayer.Pass.Channel': (H, W) array}`` to ``path``.
 
     All channels must share one size; row 0 is the top of the image. Not atomic by
-    itself: write into a path from ``atomic_paths``.
+    itself: write into a path from ``atomic_paths``. Without OpenImageIO the same file
+    (ZIP-compressed float channels, ``gilayers:`` string attributes) comes from
+    ``openexr``.
     """
-    oiio = _openimageio()
     if not channels:
         raise OutputError("nothing to write: no channels")
     names = list(channels)
@@ -122,6 +133,10 @@ def write_multilayer(path: str | os.PathLike, channels: dict[str, np.ndarray], m
     h, w = planes[0].shape
     if any(p.shape != (h, w) for p in planes):
         raise OutputError("all channels of one EXR must have the same size")
+    oiio = _openimageio_or_none()
+    if oiio is None:
+        openexr.write(path, dict(zip(names, planes)), {f"gilayers:{k}": v for k, v in (metadata or {}).items()})
+        return
     pixels = np.ascontiguousarray(np.stack(planes, axis=-1))
     spec = oiio.ImageSpec(w, h, len(names), oiio.FLOAT)
     spec.channelnames = tuple(names)
@@ -153,9 +168,11 @@ def read_channels(path: str | os.PathLike) -> dict[str, np.ndarray]:
 
     Blender 5 writes one part per pass; older versions one part with all channels.
     """
-    oiio = _openimageio()
     if not Path(path).is_file():
         raise GILayersError(f"{path} does not exist")
+    oiio = _openimageio_or_none()
+    if oiio is None:
+        return {name: data for part in openexr.read(path) for name, data in part["channels"].items()}
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
         raise GILayersError(f"cannot read {path}: {oiio.geterror()}")
@@ -204,12 +221,23 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
     Float files are taken as they are. 8- and 16-bit files (PNG) hold sRGB-encoded,
     straight-alpha colour: decoded with the sRGB curve, then premultiplied, unless the
     file says it is linear. Of a multichannel EXR, the R, G, B(, A) channels are read
-    (a Blender multilayer render: its Combined pass).
+    (a Blender multilayer render: its Combined pass). Without OpenImageIO only EXRs
+    can be read (through ``openexr``), from their first part as OIIO does.
     """
-    oiio = _openimageio()
     path = Path(path)
     if not path.is_file():
         raise GILayersError(f"image {path} does not exist")
+    oiio = _openimageio_or_none()
+    if oiio is None:
+        if path.suffix.lower() != ".exr":
+            raise GILayersError(f"image {path}: this Blender has no OpenImageIO, so only EXR images can be "
+                                "read; save the image as OpenEXR")
+        channels = openexr.read(path)[0]["channels"]
+        try:
+            picked = _colour_channels(list(channels))
+        except GILayersError as exc:
+            raise GILayersError(f"image {path}: {exc}") from None
+        return np.ascontiguousarray(np.stack([list(channels.values())[i] for i in picked], axis=-1))
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)  # decode sRGB before premultiplying
     inp = oiio.ImageInput.open(str(path), config)

@@ -7,9 +7,12 @@ layers through the sRGB curve, and one-channel layers in [0, 1] (AO) as grey.
 
 from __future__ import annotations
 
+import struct
+import zlib
+
 import numpy as np
 
-from .exr import _openimageio
+from . import exr
 from .errors import OutputError
 from .passes.gbuffer import BACKGROUND_DEPTH
 
@@ -48,11 +51,37 @@ def contact_sheet(layers: dict[str, np.ndarray], gap: int = 4) -> np.ndarray:
 
 def write_png(path, rgb: np.ndarray) -> None:
     """8-bit PNG of an (H, W, 3) image in [0, 1] (not atomic: see ``exr.atomic_paths``)."""
-    oiio = _openimageio()
     pixels = np.ascontiguousarray((np.clip(rgb, 0, 1) * 255 + 0.5).astype(np.uint8))
     h, w, c = pixels.shape
+    oiio = exr._openimageio_or_none()
+    if oiio is None:
+        _write_png_zlib(path, pixels)
+        return
     out = oiio.ImageOutput.create(str(path))
     if out is None or not out.open(str(path), oiio.ImageSpec(w, h, c, oiio.UINT8)):
         raise OutputError(f"cannot write {path}: {oiio.geterror()}")
     out.write_image(pixels)
     out.close()
+
+
+def _write_png_zlib(path, pixels: np.ndarray) -> None:
+    """The same PNG without OpenImageIO: 8-bit RGB, every row unfiltered (filter byte 0).
+
+    PNG (ISO/IEC 15948): signature, then IHDR, one IDAT with the zlib stream of the
+    rows, IEND; each chunk is length, type, data and the CRC-32 of type and data.
+    """
+    h, w, c = pixels.shape
+    if c != 3:
+        raise OutputError(f"a preview must have 3 channels, not {c}")
+    rows = np.concatenate([np.zeros((h, 1), np.uint8), pixels.reshape(h, w * 3)], axis=1)
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    png = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
+           + chunk(b"IDAT", zlib.compress(rows.tobytes(), 6)) + chunk(b"IEND", b""))
+    try:
+        with open(path, "wb") as fh:
+            fh.write(png)
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None

@@ -1,0 +1,237 @@
+"""The Blender side of the extension: settings, panel, operators, render integration,
+compositor node and scripting API, through bpy (both Blender versions)."""
+
+import json
+
+import bpy
+import numpy as np
+import pytest
+
+import addon
+from addon.blender import api, properties, render_integration, scenes, ui
+from addon.core import exr
+from addon.core.errors import GILayersError
+from addon.core.params import validate
+from addon.core.passes import GRAPH
+
+
+@pytest.fixture
+def registered():
+    addon.register()
+    yield
+    addon.unregister()
+
+
+def _scene(tmp_path, frames=(1, 3)):
+    """A box on a floor, the camera moving between the frames; folder in tmp_path."""
+    scene = scenes.empty_file()
+    scenes.primitive("plane", "Floor", size=6)
+    box = scenes.primitive("cube", "Box", size=1)
+    box.location.z = 0.5
+    for frame, x in zip(frames, (3, -3)):
+        camera = scenes.add_camera(scene, (x, -4, 3), (0, 0, 0.3)) if frame == frames[0] else camera
+        camera.location.x = x
+        camera.rotation_euler = scenes._look_rotation(np.subtract((0, 0, 0.3), camera.location))
+        camera.keyframe_insert("location", frame=frame)
+        camera.keyframe_insert("rotation_euler", frame=frame)
+    scene.frame_start, scene.frame_end = frames
+    scene.frame_set(frames[0])
+    scenes.set_resolution(scene, 40, 30)
+    settings = bpy.context.view_layer.gi_layers
+    settings.output_directory = str(tmp_path / "gi")
+    settings.preset = "LOW"
+    return scene, settings
+
+
+def test_register_unregister_leaves_nothing_and_registers_again():
+    handlers = len(bpy.app.handlers.render_pre)
+    for _ in range(2):
+        addon.register()
+        assert hasattr(bpy.types.ViewLayer, "gi_layers")
+        assert ui.VIEWLAYER_PT_gi_layers.is_registered and hasattr(bpy.ops.gi_layers, "render")
+        assert len(bpy.app.handlers.render_pre) == handlers + 1
+        addon.unregister()
+        assert not hasattr(bpy.types.ViewLayer, "gi_layers")
+        assert not ui.VIEWLAYER_PT_gi_layers.is_registered
+        assert len(bpy.app.handlers.render_pre) == handlers
+
+
+def test_settings_offer_every_layer_have_tooltips_and_are_saved(registered, tmp_path):
+    scenes.empty_file()
+    settings = bpy.context.view_layer.gi_layers
+    rna = settings.bl_rna.properties
+    assert {item.identifier for item in rna["ao_method"].enum_items} == {
+        n for n in GRAPH.layer_specs if n.startswith("ao_")}
+    offered = {n for n in GRAPH.layer_specs if not n.startswith("ao_")}
+    assert {p[len("layer_"):] for p in rna.keys() if p.startswith("layer_")} == offered - {"color_darkened"}
+    assert all(rna[p].description for p in rna.keys() if p not in ("rna_type", "name"))
+    settings.enabled, settings.ao_method, settings.preset = True, "ao_ssao", "HIGH"
+    settings.layer_depth, settings.use_world_distance, settings.ao_distance = True, False, 0.25
+    path = tmp_path / "saved.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    scenes.empty_file()
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    loaded = bpy.context.view_layer.gi_layers
+    assert (loaded.enabled, loaded.ao_method, loaded.preset, loaded.layer_depth) == (True, "ao_ssao", "HIGH", True)
+    assert loaded.ao_distance == pytest.approx(0.25) and not loaded.use_world_distance
+
+
+def test_settings_become_the_cores_checked_settings(registered):
+    scenes.empty_file()
+    settings = bpy.context.view_layer.gi_layers
+    assert properties.request(settings) == (["ao_gtao"], {"preset": "medium"})
+    settings.use_custom_samples, settings.samples = True, 5
+    settings.use_custom_blur, settings.blur_radius = True, 0
+    settings.resolution, settings.layer_depth = "0.25", True
+    settings.ao_method = "ao_hbao"
+    names, values = properties.request(settings)
+    assert names == ["ao_hbao", "depth"]
+    assert values == {"preset": "medium", "ao_hbao.directions": 5, "ao_hbao.blur_radius": 0, "ao_hbao.resolution": 0.25}
+    assert validate(values, GRAPH.passes) == values
+    settings.use_ao, settings.layer_depth = False, False
+    with pytest.raises(GILayersError, match="no layers selected"):
+        properties.request(settings)
+
+
+class _Recorder:
+    """A UILayout stand-in that records ``prop``/``operator`` calls of a draw."""
+
+    def __init__(self, log):
+        self.log = log
+
+    def prop(self, data, name, **kwargs):
+        self.log.append(("prop", name))
+
+    def operator(self, idname, **kwargs):
+        self.log.append(("operator", idname))
+
+    def label(self, **kwargs):
+        self.log.append(("label", kwargs.get("text")))
+
+    def column(self, **kwargs):
+        return self
+
+    row = column
+
+    def __setattr__(self, name, value):
+        object.__setattr__(self, name, value)
+
+
+def test_panel_draws_every_setting_and_the_buttons(registered):
+    scene = scenes.empty_file()
+    settings = bpy.context.view_layer.gi_layers
+    settings.use_world_distance = False
+    log = []
+    ui.draw_settings(_Recorder(log), settings, scene)
+    drawn = {name for kind, name in log if kind == "prop"}
+    wanted = {p.identifier for p in settings.bl_rna.properties} - {"rna_type", "name", "enabled"}
+    assert drawn == wanted  # "enabled" is the panel header's checkbox
+    assert [n for kind, n in log if kind == "operator"] == [
+        "gi_layers.render", "gi_layers.add_compositor_node", "gi_layers.multiply_ao"]
+    settings.use_world_distance = True
+    log.clear()
+    ui.draw_settings(_Recorder(log), settings, scene)
+    assert ("prop", "distance") in log and ("prop", "ao_distance") not in log  # the world's, shown
+
+
+def test_api_renders_a_frame_range_into_exrs_with_reports(registered, tmp_path):
+    scene, settings = _scene(tmp_path)
+    settings.layer_depth = True
+    reports = api.render_frames(frames=range(1, 4), directory=tmp_path / "out")
+    assert [r["frame"] for r in reports] == [1, 2, 3] and scene.frame_current == 1
+    depths = []
+    for frame in (1, 2, 3):
+        path = tmp_path / "out" / f"Scene_ViewLayer_{frame:04d}.exr"
+        report = json.loads(path.with_suffix(".json").read_text())
+        assert report["frame"] == frame and report["evaluation"] == "render"
+        channels = exr.read_channels(path)
+        assert sorted(channels) == ["ViewLayer.AO_GTAO.V", "ViewLayer.Depth.Z"]
+        depths.append(channels["ViewLayer.Depth.Z"])
+    assert not np.array_equal(depths[0], depths[2])  # the camera moved: each frame evaluated
+    with pytest.raises(GILayersError, match="unknown layer"):
+        api.render_frames(layers=["ao_nope"], directory=tmp_path / "bad")
+    assert not (tmp_path / "bad").exists()
+    with pytest.raises(api.Cancelled):
+        api.render_frames(frames=[1, 2], directory=tmp_path / "c", should_cancel=lambda: True)
+
+
+def test_render_operator_from_a_script(registered, tmp_path):
+    _scene(tmp_path)
+    assert bpy.ops.gi_layers.render(frame_start=2, frame_end=3, directory=str(tmp_path / "op")) == {"FINISHED"}
+    assert sorted(p.name for p in (tmp_path / "op").iterdir()) == [
+        "Scene_ViewLayer_0002.exr", "Scene_ViewLayer_0002.json", "Scene_ViewLayer_0003.exr", "Scene_ViewLayer_0003.json"]
+    with pytest.raises(RuntimeError, match="before frame_start"):
+        bpy.ops.gi_layers.render(frame_start=3, frame_end=2)
+
+
+def _file_output(tree, directory, name):
+    node = tree.nodes.new("CompositorNodeOutputFile")
+    if hasattr(node.format, "media_type"):
+        node.format.media_type = "IMAGE"
+    node.format.file_format, node.format.color_depth = "OPEN_EXR", "32"
+    if hasattr(node, "file_output_items"):  # Blender 5.x
+        node.directory, node.file_name = str(directory), "ao_"
+        node.file_output_items.new("FLOAT", name)
+    else:
+        node.base_path = str(directory / "ao_")
+        node.file_slots.new(name)
+    return node
+
+
+def _written(directory, frame=None):
+    """The one EXR a File Output node wrote (of ``frame``, in an animation)."""
+    (path,) = [p for p in directory.rglob("*.exr") if frame is None or p.stem.endswith(f"{frame:04d}")]
+    return exr.read_channels(path)
+
+
+def test_every_rendered_frame_feeds_its_layers_to_the_compositor_node(registered, tmp_path):
+    scene, settings = _scene(tmp_path)
+    settings.enabled, settings.layer_normal = True, True
+    assert scene.render.use_lock_interface  # turned on with the setting
+    assert bpy.ops.gi_layers.add_compositor_node() == {"FINISHED"}
+    tree = render_integration.compositor_tree(scene)
+    (node,) = [n for n in tree.nodes if n.bl_idname == "CompositorNodeGroup"]
+    assert [s.name for s in node.outputs] == ["AO", "AO_GTAO", "Normal"]
+    assert [s.type for s in node.outputs] == ["VALUE", "VALUE", "VECTOR"]
+    out = _file_output(tree, tmp_path / "comp", "AO")
+    tree.links.new(node.outputs["AO"], out.inputs["AO"])
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = 1
+    scene.render.filepath = str(tmp_path / "render" / "f_")
+    bpy.ops.render.render(animation=True)
+    first = None
+    for frame in (1, 2, 3):
+        layers = exr.read_channels(tmp_path / "gi" / f"Scene_ViewLayer_{frame:04d}.exr")
+        report = json.loads((tmp_path / "gi" / f"Scene_ViewLayer_{frame:04d}.json").read_text())
+        assert report["evaluation"] == "viewport" and report["frame"] == frame
+        composited = _written(tmp_path / "comp", frame)
+        np.testing.assert_array_equal(composited["R"], layers["ViewLayer.AO_GTAO.V"])
+        first = layers["ViewLayer.AO_GTAO.V"] if first is None else first
+    assert not np.array_equal(first, layers["ViewLayer.AO_GTAO.V"])  # frame 3 is not frame 1 again
+
+
+def test_multiply_ao_composites_image_times_ao(registered, tmp_path):
+    scene, settings = _scene(tmp_path)
+    settings.enabled = True
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples, scene.cycles.use_denoising = 1, False
+    scene.render.film_transparent = True
+    assert bpy.ops.gi_layers.multiply_ao() == {"FINISHED"}
+    tree = render_integration.compositor_tree(scene)
+    (layers,) = [n for n in tree.nodes if n.bl_idname == "CompositorNodeRLayers"]
+    image_out = _file_output(tree, tmp_path / "image", "Image")
+    tree.links.new(layers.outputs["Image"], image_out.inputs["Image"])
+    image_settings = scene.render.image_settings
+    if hasattr(image_settings, "media_type"):
+        image_settings.media_type = "IMAGE"
+    image_settings.file_format, image_settings.color_depth = "OPEN_EXR", "32"
+    scene.render.filepath = str(tmp_path / "render" / "still")
+    scene.frame_set(2)
+    bpy.ops.render.render(write_still=True)
+    composited = exr.read_channels(tmp_path / "render" / "still.exr")
+    rendered = _written(tmp_path / "image")
+    ao = exr.read_channels(tmp_path / "gi" / "Scene_ViewLayer_0002.exr")["ViewLayer.AO_GTAO.V"]
+    alpha = rendered["A"]
+    assert (alpha == 1).mean() > 0.3 and ao[alpha == 1].min() < 0.9  # the box occludes the floor
+    for c in "RGB":  # mix(image, image * AO, alpha)
+        np.testing.assert_allclose(composited[c], rendered[c] * (1 - alpha + alpha * ao), rtol=1e-5, atol=1e-6)
