@@ -57,6 +57,25 @@ def _scene_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--report", type=Path, help="JSON report (default: beside --out, .json)")
 
 
+def _bench_options(p: argparse.ArgumentParser) -> None:
+    """``gilayers bench`` options (what they do: ``addon/blender/bench.py``)."""
+    p.add_argument("--scenes", help="built-in scenes, comma-separated (default: the AO measurement scenes; '' for none)")
+    p.add_argument("--blend", type=Path, action="append", default=[], help="a .blend file to add (repeatable)")
+    p.add_argument("--methods", help="AO layers, comma-separated (default: every ao_* layer)")
+    p.add_argument("--resolution", type=_resolution, default=(1920, 1080), help="WIDTHxHEIGHT (default 1920x1080)")
+    p.add_argument("--repeat", type=int, default=5, help="timed runs per point; medians are reported (default 5)")
+    p.add_argument("--reference-samples", type=int, default=512,
+                   help="Cycles samples of each of the reference's two halves (default 512)")
+    p.add_argument("--peer-samples", default="1,4,16,64,256,1024", help="Cycles sample counts run as peers ('' for none)")
+    p.add_argument("--max-rays", type=int, default=256, help="most rays per pixel swept for ray-traced methods (default 256)")
+    p.add_argument("--scaling", action="store_true", help="also measure time against pixels, samples and triangles")
+    p.add_argument("--scaling-triangles", default="10000,100000,1000000,4000000", help="triangle counts of the scaling run")
+    p.add_argument("--out-dir", type=Path, help="folder of bench.json, bench.md and the PNGs (default build/bench/WxH)")
+    p.add_argument("--fresh", action="store_true", help="re-measure GI Layers' rows even where cached")
+    p.add_argument("--publish", action="store_true", help="copy the results to docs/measurements/ and the README")
+    p.add_argument("--tables-from", type=Path, metavar="JSON", help="print a saved bench.json's tables instead of measuring")
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gilayers", description="AO/GI layers of a Blender scene, and Cycles references.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -74,10 +93,96 @@ def parser() -> argparse.ArgumentParser:
     _scene_options(reference)
     reference.add_argument("--samples", type=int, required=True, help="Cycles samples per pixel")
     reference.add_argument("--ao-distance", type=float, help="AO distance (default: the world's)")
+    bench = sub.add_parser("bench", help="every AO method and Cycles' AO against a high-sample Cycles reference: "
+                                         "error and time, tables and plots")
+    _bench_options(bench)
+    _bake_parser(sub)
     sub.add_parser("layers", help="list the layers GI Layers can make")
     sub.add_parser("settings", help="list every pass parameter, its default and its presets")
     sub.add_parser("demos", help="list the built-in scenes")
     return p
+
+
+def _positive(kind):
+    def parse(text):
+        value = kind(text)
+        if not value > 0:
+            raise argparse.ArgumentTypeError(f"must be positive, got {text!r}")
+        return value
+    return parse
+
+
+def _bake_parser(sub) -> None:
+    bake = sub.add_parser("bake", help="bake ray-traced AO of objects into an image (UV) or a colour attribute")
+    source = bake.add_mutually_exclusive_group(required=True)
+    source.add_argument("--blend", type=Path, help=".blend file holding the objects")
+    source.add_argument("--demo", help="a built-in scene (see 'gilayers demos')")
+    bake.add_argument("--scene", help="scene name in the .blend (default: the active one)")
+    bake.add_argument("--view-layer", help="view layer (default: the active one)")
+    bake.add_argument("--frame", type=int, help="frame to bake (default: the current frame)")
+    bake.add_argument("--object", dest="objects", action="append", required=True, metavar="NAME",
+                      help="object to bake (repeatable: all share one image, or one each with {object} in --out)")
+    target = bake.add_mutually_exclusive_group(required=True)
+    target.add_argument("--size", type=_positive(int), help="bake into an NxN image through the UV map")
+    target.add_argument("--target", choices=("vertex",), help="bake into a colour attribute instead (--out FILE.blend)")
+    bake.add_argument("--out", type=Path, required=True,
+                      help="image (.exr/.png) for UV bakes, .blend for vertex bakes; {object} is replaced by the name")
+    bake.add_argument("--samples", type=_positive(int), default=128, help="AO rays per texel or vertex (default 128)")
+    bake.add_argument("--distance", type=_positive(float), help="AO distance (default: the world's)")
+    bake.add_argument("--margin", type=int, default=16, help="margin in texels around UV islands (default 16)")
+    bake.add_argument("--margin-type", choices=("EXTEND", "ADJACENT_FACES"), default="EXTEND", help="as Blender's bake margin type")
+    bake.add_argument("--uv-map", help="UV map to bake through (default: the active one)")
+    bake.add_argument("--bits", type=int, help="EXR: 16 (half) or 32 (default); PNG: 8 or 16 (default)")
+    bake.add_argument("--domain", choices=("POINT", "CORNER"), default="POINT", help="vertex bakes: per vertex or per face corner")
+    bake.add_argument("--attribute", default="AO", help="vertex bakes: colour attribute name (default AO)")
+    bake.add_argument("--seed", type=int, default=0, help="noise seed")
+    bake.add_argument("--allow-overlap", action="store_true", help="bake overlapping UVs anyway (the first face wins)")
+    bake.add_argument("--report", type=Path, help="JSON report (default: beside --out, .json)")
+
+
+def cmd_bake(args) -> int:
+    from .core import bake as core_bake
+
+    if args.margin < 0:
+        raise GILayersError(f"--margin must be 0 or more, got {args.margin}")
+    several = len(args.objects) > 1 and "{object}" in str(args.out)
+    groups = [[name] for name in args.objects] if several else [args.objects]
+    outs, reports = [], []
+    for group in groups:
+        out = Path(str(args.out).replace("{object}", group[0]))
+        if args.target == "vertex":
+            if len(group) > 1:
+                raise GILayersError("a vertex bake writes one .blend: bake one object, or put {object} in --out")
+            out = exr.check_output_path(out, (".blend",))
+        else:
+            out = core_bake.check_image_path(out, args.bits)
+        report = args.report if args.report and not several else out.with_suffix(".json")
+        if args.report and several:
+            report = Path(str(args.report).replace("{object}", group[0]))
+        outs.append(out)
+        reports.append(exr.check_output_path(report, (".json",)))
+    args.resolution = None
+    _load_scene(args)
+    import bpy
+
+    from .blender import bake
+
+    for group, out, report_path in zip(groups, outs, reports):
+        if args.target == "vertex":
+            result = bake.bake_vertices(group[0], args.samples, args.distance, domain=args.domain,
+                                        attribute=args.attribute, seed=args.seed)
+            with exr.atomic_paths(out, report_path) as (blend_tmp, report_tmp):
+                bpy.ops.wm.save_as_mainfile(filepath=str(blend_tmp), copy=True, check_existing=False)
+                exr.write_json(report_tmp, {**result.report, "out": str(out)})
+        else:
+            result, image = bake.bake_uv(group, (args.size, args.size), args.samples, args.distance,
+                                         uv_map=args.uv_map, margin=args.margin, margin_type=args.margin_type,
+                                         seed=args.seed, allow_overlap=args.allow_overlap)
+            with exr.atomic_paths(out, report_path) as (image_tmp, report_tmp):
+                core_bake.write_image(image_tmp, result.rgba(), args.bits)
+                exr.write_json(report_tmp, {**result.report, "out": str(out), "image": image.name})
+        print(f"wrote {out} (AO of {', '.join(group)}) in {result.report['total_seconds']:.2f} s")
+    return 0
 
 
 def _load_scene(args):
@@ -198,6 +303,16 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.command == "render":
             return cmd_render(args)
+        if args.command == "bake":
+            return cmd_bake(args)
+        if args.command == "bench":
+            if args.tables_from:
+                from .core.bench_report import tables_from
+
+                return tables_from(args.tables_from, args.publish)
+            from .blender import bench
+
+            return bench.main(args)
         return cmd_reference(args)
     except GILayersError as exc:
         print(f"gilayers: error: {exc}", file=sys.stderr)
