@@ -69,9 +69,9 @@ def _find(channels: dict, view_layer: str, pass_names: tuple[str, ...], suffix: 
     raise GILayersError(f"Cycles' output lacks {pass_names[0]}.{suffix}; it has {sorted(channels)}")
 
 
-def render_reference(scene, view_layer, samples: int, ao_distance: float | None = None, seed: int = 0) -> tuple[dict, dict]:
-    """Render Cycles' passes; returns (layers by GI Layers name, report)."""
-    configure_cycles(scene, view_layer, samples, ao_distance, seed)
+def render_channels(scene, view_layer) -> tuple[dict, float]:
+    """One Cycles render of the configured passes, read back from its multilayer EXR
+    (the Viewer node never runs in the background): (channels, render seconds)."""
     with tempfile.TemporaryDirectory(prefix="gilayers-cycles-") as tmp:
         path = Path(tmp) / "cycles.exr"
         scene.render.filepath = str(path)
@@ -80,7 +80,13 @@ def render_reference(scene, view_layer, samples: int, ao_distance: float | None 
         seconds = time.perf_counter() - started
         if not path.exists():
             raise GILayersError("Cycles wrote no image")
-        channels = exr.read_channels(path)
+        return exr.read_channels(path), seconds
+
+
+def render_reference(scene, view_layer, samples: int, ao_distance: float | None = None, seed: int = 0) -> tuple[dict, dict]:
+    """Render Cycles' passes; returns (layers by GI Layers name, report)."""
+    configure_cycles(scene, view_layer, samples, ao_distance, seed)
+    channels, seconds = render_channels(scene, view_layer)
     vl = view_layer.name
     layers = {
         "depth": _find(channels, vl, ("Depth",), "Z")[..., None],
@@ -150,13 +156,7 @@ def render_shadow_reference(scene, view_layer, samples: int, seed: int = 0) -> t
 
 def _render_diffuse_direct(scene, view_layer) -> tuple[np.ndarray, np.ndarray]:
     """(H, W, 3) Diffuse Direct and (H, W) depth of one Cycles render."""
-    with tempfile.TemporaryDirectory(prefix="gilayers-cycles-") as tmp:
-        path = Path(tmp) / "cycles.exr"
-        scene.render.filepath = str(path)
-        bpy.ops.render.render(write_still=True, scene=scene.name, layer=view_layer.name)
-        if not path.exists():
-            raise GILayersError("Cycles wrote no image")
-        channels = exr.read_channels(path)
+    channels, _ = render_channels(scene, view_layer)
     vl = view_layer.name
     rgb = np.stack([_find(channels, vl, ("DiffDir", "Diffuse Direct"), c) for c in "RGB"], axis=-1)
     return rgb, _find(channels, vl, ("Depth",), "Z")
@@ -174,13 +174,7 @@ def render_specular_reference(scene, view_layer, samples: int, seed: int = 0, bo
     for name in ("glossy_direct", "glossy_indirect", "glossy_color",
                  "transmission_direct", "transmission_indirect", "transmission_color"):
         setattr(view_layer, f"use_pass_{name}", True)
-    with tempfile.TemporaryDirectory(prefix="gilayers-cycles-") as tmp:
-        path = Path(tmp) / "cycles.exr"
-        scene.render.filepath = str(path)
-        bpy.ops.render.render(write_still=True, scene=scene.name, layer=view_layer.name)
-        if not path.exists():
-            raise GILayersError("Cycles wrote no image")
-        channels = exr.read_channels(path)
+    channels, _ = render_channels(scene, view_layer)
     vl = view_layer.name
     rgb = lambda names: np.stack([_find(channels, vl, names, c) for c in "RGB"], axis=-1)
     # Cycles' light passes are divided by their colour pass: the radiance is their product.

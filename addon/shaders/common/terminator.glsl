@@ -16,6 +16,14 @@
 // of it that grows as the ray grazes the geometric plane (terminator_amount below):
 // offset_cutoff is the object's "Shadow Terminator Geometry Offset" (default 0.1).
 
+// One corner's linear envelope: how far above the triangle's point p the tangent plane
+// of corner i lies, raised by how far the other corners rise above that plane, on the
+// side s (+1: the side the corner normals face, -1: the other).
+float corner_envelope(vec3 vi, vec3 vj, vec3 vk, vec3 ni, vec3 p, float s) {
+    float rise = max(max(s * dot(vj - vi, ni), s * dot(vk - vi, ni)), 0.0);
+    return max(s * dot(vi - p, ni) + rise, 0.0);
+}
+
 // Lift vector for barycentric weights w (of v0, v1, v2) on the side of ng (the
 // geometric normal facing the outgoing side). V and N: corners and corner normals.
 vec3 terminator_lift(vec3 V0, vec3 V1, vec3 V2, vec3 N0, vec3 N1, vec3 N2, vec3 w, vec3 ng) {
@@ -27,24 +35,11 @@ vec3 terminator_lift(vec3 V0, vec3 V1, vec3 V2, vec3 N0, vec3 N1, vec3 N2, vec3 
     // Cycles names the weights (u, v, 1 - u - v) of (v0, v1, v2).
     float u = w.x, v = w.y;
     float h = a * u * (u - 1.0) + (a + b + c) * u * v + b * v * (v - 1.0);
-    if (dot(n, ng) > 0.0) {
-        float h0 = max(max(dot(V1 - V0, N0), dot(V2 - V0, N0)), 0.0);
-        float h1 = max(max(dot(V0 - V1, N1), dot(V2 - V1, N1)), 0.0);
-        float h2 = max(max(dot(V0 - V2, N2), dot(V1 - V2, N2)), 0.0);
-        h0 = max(dot(V0 - p, N0) + h0, 0.0);
-        h1 = max(dot(V1 - p, N1) + h1, 0.0);
-        h2 = max(dot(V2 - p, N2) + h2, 0.0);
-        h = max(min(min(h0, h1), h2), h * 0.5);
-    } else {
-        float h0 = max(max(dot(V0 - V1, N0), dot(V0 - V2, N0)), 0.0);
-        float h1 = max(max(dot(V1 - V0, N1), dot(V1 - V2, N1)), 0.0);
-        float h2 = max(max(dot(V2 - V0, N2), dot(V2 - V1, N2)), 0.0);
-        h0 = max(dot(p - V0, N0) + h0, 0.0);
-        h1 = max(dot(p - V1, N1) + h1, 0.0);
-        h2 = max(dot(p - V2, N2) + h2, 0.0);
-        h = min(-min(min(h0, h1), h2), h * 0.5);
-    }
-    return n * h;
+    // On a back face (rays leave against the corner normals) everything is mirrored.
+    float s = dot(n, ng) > 0.0 ? 1.0 : -1.0;
+    float envelope = min(min(corner_envelope(V0, V1, V2, N0, p, s), corner_envelope(V1, V0, V2, N1, p, s)),
+                         corner_envelope(V2, V0, V1, N2, p, s));
+    return n * (s * max(envelope, s * h * 0.5));
 }
 
 // The fraction of the lift a ray in direction l gets (0: none), from the shading
