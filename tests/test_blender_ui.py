@@ -13,6 +13,7 @@ from addon.core import exr
 from addon.core.errors import GILayersError
 from addon.core.params import validate
 from addon.core.passes import GRAPH
+from blender_compositor import file_output
 
 
 @pytest.fixture
@@ -28,8 +29,8 @@ def _scene(tmp_path, frames=(1, 3)):
     scenes.primitive("plane", "Floor", size=6)
     box = scenes.primitive("cube", "Box", size=1)
     box.location.z = 0.5
+    camera = scenes.add_camera(scene, (3, -4, 3), (0, 0, 0.3))
     for frame, x in zip(frames, (3, -3)):
-        camera = scenes.add_camera(scene, (x, -4, 3), (0, 0, 0.3)) if frame == frames[0] else camera
         camera.location.x = x
         camera.rotation_euler = scenes._look_rotation(np.subtract((0, 0, 0.3), camera.location))
         camera.keyframe_insert("location", frame=frame)
@@ -164,20 +165,6 @@ def test_render_operator_from_a_script(registered, tmp_path):
         bpy.ops.gi_layers.render(frame_start=3, frame_end=2)
 
 
-def _file_output(tree, directory, name):
-    node = tree.nodes.new("CompositorNodeOutputFile")
-    if hasattr(node.format, "media_type"):
-        node.format.media_type = "IMAGE"
-    node.format.file_format, node.format.color_depth = "OPEN_EXR", "32"
-    if hasattr(node, "file_output_items"):  # Blender 5.x
-        node.directory, node.file_name = str(directory), "ao_"
-        node.file_output_items.new("FLOAT", name)
-    else:
-        node.base_path = str(directory / "ao_")
-        node.file_slots.new(name)
-    return node
-
-
 def _written(directory, frame=None):
     """The one EXR a File Output node wrote (of ``frame``, in an animation)."""
     (path,) = [p for p in directory.rglob("*.exr") if frame is None or p.stem.endswith(f"{frame:04d}")]
@@ -193,7 +180,7 @@ def test_every_rendered_frame_feeds_its_layers_to_the_compositor_node(registered
     (node,) = [n for n in tree.nodes if n.bl_idname == "CompositorNodeGroup"]
     assert [s.name for s in node.outputs] == ["AO", "AO_GTAO", "Normal"]
     assert [s.type for s in node.outputs] == ["VALUE", "VALUE", "VECTOR"]
-    out = _file_output(tree, tmp_path / "comp", "AO")
+    out = file_output(tree, tmp_path / "comp", "AO")
     tree.links.new(node.outputs["AO"], out.inputs["AO"])
     scene.render.engine = "CYCLES"
     scene.cycles.samples = 1
@@ -219,7 +206,7 @@ def test_multiply_ao_composites_image_times_ao(registered, tmp_path):
     assert bpy.ops.gi_layers.multiply_ao() == {"FINISHED"}
     tree = render_integration.compositor_tree(scene)
     (layers,) = [n for n in tree.nodes if n.bl_idname == "CompositorNodeRLayers"]
-    image_out = _file_output(tree, tmp_path / "image", "Image")
+    image_out = file_output(tree, tmp_path / "image", "Image")
     tree.links.new(layers.outputs["Image"], image_out.inputs["Image"])
     image_settings = scene.render.image_settings
     if hasattr(image_settings, "media_type"):

@@ -1,38 +1,15 @@
 """A GI Layers EXR is a multilayer image Blender's compositor reads, values intact."""
 
 import glob
-import os
 
 import bpy
 import numpy as np
 
 from addon.blender import scenes
+from blender_compositor import compositor_tree, file_output
 from addon.blender.extract import extract
 from addon.core import exr
 from addon.core.render import render_layers
-
-
-def _compositor_tree(scene):
-    if hasattr(scene, "compositing_node_group"):  # Blender 5.x
-        tree = bpy.data.node_groups.new("Compositor", "CompositorNodeTree")
-        scene.compositing_node_group = tree
-        return tree
-    scene.use_nodes = True  # Blender 4.5
-    return scene.node_tree
-
-
-def _file_output(tree, directory, socket_name):
-    node = tree.nodes.new("CompositorNodeOutputFile")
-    if hasattr(node.format, "media_type"):
-        node.format.media_type = "IMAGE"
-    node.format.file_format, node.format.color_depth = "OPEN_EXR", "32"
-    if hasattr(node, "file_output_items"):  # Blender 5.x
-        node.directory, node.file_name = directory, "out_"
-        node.file_output_items.new("FLOAT", socket_name)
-    else:
-        node.base_path = os.path.join(directory, "out_")
-        node.file_slots.new(socket_name)
-    return node
 
 
 def test_image_node_shows_layers_as_sockets_and_passes_values_through(tmp_path):
@@ -42,13 +19,13 @@ def test_image_node_shows_layers_as_sockets_and_passes_values_through(tmp_path):
     exr.write_multilayer(path, exr.layer_channels(result.layers, result.specs, "ViewLayer"))
 
     scene = scenes.empty_file()
-    tree = _compositor_tree(scene)
+    tree = compositor_tree(scene)
     image_node = tree.nodes.new("CompositorNodeImage")
     image_node.image = bpy.data.images.load(str(path))
     sockets = {s.name: s.type for s in image_node.outputs if s.enabled}
     assert sockets.get("Depth") == "VALUE" and sockets.get("Normal") == "VECTOR"
 
-    out = _file_output(tree, str(tmp_path / "composited"), "Depth")
+    out = file_output(tree, str(tmp_path / "composited"), "Depth")
     tree.links.new(image_node.outputs["Depth"], out.inputs["Depth"])
     h, w = result.layers["depth"].shape[:2]
     scenes.set_resolution(scene, w, h)

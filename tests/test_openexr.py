@@ -17,7 +17,7 @@ import pytest
 from addon.blender import scenes
 from addon.core import exr, openexr, preview
 from addon.core.errors import GILayersError
-from test_compositor import _compositor_tree, _file_output
+from blender_compositor import compositor_tree, file_output
 
 
 def _channels(h, w, seed=0):
@@ -159,12 +159,12 @@ def test_without_openimageio_exr_writes_a_multilayer_image_blender_reads(tmp_pat
     image = bpy.data.images.load(str(path))
     image.size[0]  # loading is lazy: the type is known once the file is read
     assert image.type == "MULTILAYER"
-    tree = _compositor_tree(scene)
+    tree = compositor_tree(scene)
     node = tree.nodes.new("CompositorNodeImage")
     node.image = image
     sockets = {s.name: s.type for s in node.outputs if s.enabled}
     assert sockets.get("Depth") == "VALUE" and sockets.get("Normal") == "VECTOR"
-    out = _file_output(tree, str(tmp_path / "composited"), "Depth")
+    out = file_output(tree, str(tmp_path / "composited"), "Depth")
     tree.links.new(node.outputs["Depth"], out.inputs["Depth"])
     scenes.set_resolution(scene, w, h)
     scenes.add_camera(scene, (0, -1, 0), (0, 0, 0))
