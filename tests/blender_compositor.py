@@ -3,9 +3,12 @@
 items). The Viewer node never runs in the background, so composited values are checked
 through a File Output node's EXR."""
 
+import glob
 import os
 
 import bpy
+
+from addon.blender import scenes
 
 
 def compositor_tree(scene):
@@ -30,3 +33,22 @@ def file_output(tree, directory, socket_name):
         node.base_path = os.path.join(str(directory), "out_")
         node.file_slots.new(socket_name)
     return node
+
+
+def composite_image_socket(scene, image, socket_name, directory, size):
+    """Render ``scene`` (empty but for a camera made here) through a compositor that
+    sends ``image``'s ``socket_name`` output to a File Output node; returns (the Image
+    node, the one EXR written)."""
+    tree = compositor_tree(scene)
+    node = tree.nodes.new("CompositorNodeImage")
+    node.image = image
+    out = file_output(tree, directory, socket_name)
+    tree.links.new(node.outputs[socket_name], out.inputs[socket_name])
+    scenes.set_resolution(scene, *size)
+    scenes.add_camera(scene, (0, -1, 0), (0, 0, 0))
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = 1
+    bpy.ops.render.render()
+    written = glob.glob(os.path.join(str(directory), "**", "*.exr"), recursive=True)
+    assert len(written) == 1, written
+    return node, written[0]

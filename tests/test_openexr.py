@@ -7,7 +7,6 @@ unavailable, a GI Layers EXR loads in Blender as a multilayer image whose passes
 compositor passes on unchanged.
 """
 
-import glob
 
 import bpy
 import numpy as np
@@ -17,7 +16,7 @@ import pytest
 from addon.blender import scenes
 from addon.core import exr, openexr, preview
 from addon.core.errors import GILayersError
-from blender_compositor import compositor_tree, file_output
+from blender_compositor import composite_image_socket
 
 
 def _channels(h, w, seed=0):
@@ -159,21 +158,10 @@ def test_without_openimageio_exr_writes_a_multilayer_image_blender_reads(tmp_pat
     image = bpy.data.images.load(str(path))
     image.size[0]  # loading is lazy: the type is known once the file is read
     assert image.type == "MULTILAYER"
-    tree = compositor_tree(scene)
-    node = tree.nodes.new("CompositorNodeImage")
-    node.image = image
+    node, written = composite_image_socket(scene, image, "Depth", tmp_path / "composited", (w, h))
     sockets = {s.name: s.type for s in node.outputs if s.enabled}
     assert sockets.get("Depth") == "VALUE" and sockets.get("Normal") == "VECTOR"
-    out = file_output(tree, str(tmp_path / "composited"), "Depth")
-    tree.links.new(node.outputs["Depth"], out.inputs["Depth"])
-    scenes.set_resolution(scene, w, h)
-    scenes.add_camera(scene, (0, -1, 0), (0, 0, 0))
-    scene.render.engine = "CYCLES"
-    scene.cycles.samples = 1
-    bpy.ops.render.render()
-    written = glob.glob(str(tmp_path / "composited" / "**" / "*.exr"), recursive=True)
-    assert len(written) == 1
-    through_blender = openexr.read(written[0])[0]["channels"]  # Blender's own file, read by the fallback
+    through_blender = openexr.read(written)[0]["channels"]  # Blender's own file, read by the fallback
     assert _same(through_blender["R"], depth)
 
 
