@@ -1,19 +1,25 @@
 """AO bakes against Cycles' AO bake: error and time, at equal samples and at equal error.
 
     source scripts/lib/env.sh && ensure_venv 5.3 && $VENV/bin/python scripts/bench_bake.py \
-        [--size 2048] [--samples 16] [--reference-samples 256] [--scenes scan,lowpoly,occluders] [--out build/bench/bake.json]
+        [--size 2048] [--samples 16] [--our-samples 8,16,32] [--reference-samples 256] [--scenes scan,lowpoly,occluders] [--out build/bench/bake.json]
 
 Per scene (``addon/blender/bake_scenes.py``): a Cycles AO bake at ``--reference-samples``
-is the reference; GI Layers and Cycles each bake at ``--samples``. Inside the UV islands
-(texels both bake, margin 0) the table gives each method's mean absolute error, bias
-(mean signed error) and 99th percentile of |error| against the reference, and its time.
+is the reference; GI Layers and Cycles each bake twice at ``--samples`` with different
+seeds. Inside the UV islands (texels all bakes bake, margin 0) the table gives each
+method's mean absolute error, bias (mean signed error) and 99th percentile of |error|
+against the reference, and its time.
 
-Equal error. Both estimators are unbiased (the bias column checks it), so each one's
-error variance is inversely proportional to its samples; the reference's own noise is
-removed by subtracting its binomial variance p (1 - p) / M per texel. GI Layers reaches
-Cycles' error at ``samples * var_ours / var_cycles`` samples, and its time scales with
-samples (measured: the trace dominates), which gives the equal-error time and speed-up.
-Cycles is run once per scene at each sample count (2 CPU cores: big bakes are costly).
+Equal error. Both estimators are unbiased (the bias column checks it), so equal error
+is equal noise variance. Each method's noise variance is measured from its own two
+runs, mean((a - b)^2) / 2 per texel, which needs no model of the sampler: a binomial
+p (1 - p) / n would overstate the noise of stratified samplers (Cycles' and ours) and,
+subtracted from an error against a reference, distort the ratio. The variance of both
+falls faster than 1 / samples for stratified samples, so GI Layers is run at several
+sample counts (``--our-samples``) and the count at which its noise variance equals
+Cycles' at ``--samples`` is interpolated in log-log between the two nearest measured
+counts (extrapolated along the end segment outside them); its time there comes from a
+straight line fitted to the measured (samples, seconds). Cycles' time is its bake
+operator's, ours the whole bake including the extraction.
 """
 
 from __future__ import annotations
@@ -30,22 +36,34 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 
-def stats(x, ref, both, ref_samples):
+def stats(x, ref, both):
     d = (x - ref)[both]
-    p = ref[both]
-    ref_var = float(np.mean(p * (1 - p) / ref_samples))
-    return {
-        "mae": float(np.abs(d).mean()),
-        "bias": float(d.mean()),
-        "p99": float(np.percentile(np.abs(d), 99)),
-        "error_variance": max(float(np.mean(d * d)) - ref_var, 1e-12),
-    }
+    return {"mae": float(np.abs(d).mean()), "bias": float(d.mean()), "p99": float(np.percentile(np.abs(d), 99))}
+
+
+def noise_variance(a, b, both) -> float:
+    """Per-texel noise variance of one run from two independent runs of it."""
+    d = (a - b)[both].astype(np.float64)
+    return float(np.mean(d * d) / 2.0)
+
+
+def equal_variance_samples(samples, variances, target) -> float:
+    """The sample count at which the variance measured at ``samples`` meets ``target``
+    (log-log interpolation between neighbours, the end segments extended)."""
+    x, y = np.log(np.asarray(samples, float)), np.log(np.asarray(variances, float))
+    if x.size == 1:  # one count: variance as 1 / samples
+        return float(np.exp(x[0] + y[0] - np.log(target)))
+    t = np.log(target)
+    i = int(np.clip(np.searchsorted(-y, -t), 1, x.size - 1))  # variances fall as samples grow
+    slope = (y[i] - y[i - 1]) / (x[i] - x[i - 1])
+    return float(np.exp(x[i - 1] + (t - y[i - 1]) / slope))
 
 
 def main() -> int:
     p = argparse.ArgumentParser()
     p.add_argument("--size", type=int, default=2048)
     p.add_argument("--samples", type=int, default=16)
+    p.add_argument("--our-samples", default="8,16,32", help="GI Layers' sample counts (comma-separated)")
     p.add_argument("--reference-samples", type=int, default=256)
     p.add_argument("--scenes", default="scan,lowpoly,occluders")
     p.add_argument("--out", type=Path, default=ROOT / "build" / "bench" / "bake.json")
@@ -61,27 +79,42 @@ def main() -> int:
         builder = bake_scenes.SCENES[scene_name]
         size = (args.size, args.size)
         _, name = builder()
+        our_samples = sorted({int(x) for x in args.our_samples.split(",")})
         ref, ref_mask, ref_seconds = bake.cycles_bake(name, size, args.reference_samples, 0, seed=7)
         cycles, cycles_mask, cycles_seconds = bake.cycles_bake(name, size, args.samples, 0, seed=11)
+        cycles_again, _, _ = bake.cycles_bake(name, size, args.samples, 0, seed=12)
         builder()
-        started = time.perf_counter()
-        result, _ = bake.bake_uv([name], size, args.samples, margin=0, seed=3)  # reads its result back: finished
-        ours_seconds = time.perf_counter() - started
-        both = (result.kind == 1) & ref_mask & cycles_mask
-        ours_stats = stats(result.ao, ref, both, args.reference_samples)
-        cycles_stats = stats(cycles, ref, both, args.reference_samples)
-        ratio = ours_stats["error_variance"] / cycles_stats["error_variance"]
-        equal_error_seconds = ours_seconds * ratio
+        both = ref_mask & cycles_mask
+        ours = []
+        for n in our_samples:
+            runs = []
+            for seed in (3, 4):
+                started = time.perf_counter()
+                result, _ = bake.bake_uv([name], size, n, margin=0, seed=seed)  # reads its result back: finished
+                runs.append((result, time.perf_counter() - started))
+            (result, seconds), (result_again, _) = runs
+            ours.append({"samples": n, "seconds": seconds, "kind": result.kind, "ao": (result.ao, result_again.ao),
+                         "report": result.report})
+        inside = both & np.logical_and.reduce([o["kind"] == 1 for o in ours])
+        cycles_stats = {**stats(cycles, ref, inside), "noise_variance": noise_variance(cycles, cycles_again, inside)}
+        for o in ours:
+            a, b = o.pop("ao")
+            o.update(stats(a, ref, inside), noise_variance=noise_variance(a, b, inside))
+        equal_samples = equal_variance_samples([o["samples"] for o in ours], [o["noise_variance"] for o in ours],
+                                               cycles_stats["noise_variance"])
+        slope, intercept = np.polyfit([o["samples"] for o in ours], [o["seconds"] for o in ours], 1)
+        equal_error_seconds = float(intercept + slope * equal_samples)
+        at_cycles_samples = next((o for o in ours if o["samples"] == args.samples), None)
         rows.append({
             "scene": scene_name, "object": name, "size": args.size, "samples": args.samples,
-            "reference_samples": args.reference_samples, "texels": int(both.sum()),
-            "mask_differs": int(np.count_nonzero((result.kind > 0) != ref_mask)),
-            "ours": {**ours_stats, "seconds": ours_seconds, "report": result.report},
+            "reference_samples": args.reference_samples, "texels": int(inside.sum()),
+            "mask_differs": int(np.count_nonzero((ours[0].pop("kind") > 0) != ref_mask)),
+            "ours": [{k: v for k, v in o.items() if k != "kind"} for o in ours],
             "cycles": {**cycles_stats, "seconds": cycles_seconds},
             "reference_seconds": ref_seconds,
-            "variance_ratio": ratio, "ours_equal_error_samples": args.samples * ratio,
+            "ours_equal_error_samples": equal_samples,
             "ours_equal_error_seconds": equal_error_seconds,
-            "speedup_equal_samples": cycles_seconds / ours_seconds,
+            "speedup_equal_samples": None if at_cycles_samples is None else cycles_seconds / at_cycles_samples["seconds"],
             "speedup_equal_error": cycles_seconds / equal_error_seconds,
         })
         print(json.dumps({k: v for k, v in rows[-1].items() if k not in ("ours", "cycles")}), flush=True)
@@ -92,16 +125,19 @@ def main() -> int:
 
 
 def table(rows) -> str:
-    lines = ["| scene | texels | method | samples | MAE | bias | p99 | seconds | speed-up |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| scene | texels | method | samples | MAE | bias | p99 | noise σ | seconds | speed-up |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        o, c = r["ours"], r["cycles"]
+        c = r["cycles"]
         lines.append(f"| {r['scene']} | {r['texels']:,} | Cycles | {r['samples']} | {c['mae']:.4f} | {c['bias']:+.4f} | "
-                     f"{c['p99']:.3f} | {c['seconds']:.1f} | 1 |")
-        lines.append(f"| | | GI Layers | {r['samples']} | {o['mae']:.4f} | {o['bias']:+.4f} | {o['p99']:.3f} | "
-                     f"{o['seconds']:.1f} | {r['speedup_equal_samples']:.1f}x |")
+                     f"{c['p99']:.3f} | {np.sqrt(c['noise_variance']):.4f} | {c['seconds']:.1f} | 1 |")
+        for o in r["ours"]:
+            speed = f"{c['seconds'] / o['seconds']:.1f}x" if o["samples"] == r["samples"] else ""
+            lines.append(f"| | | GI Layers | {o['samples']} | {o['mae']:.4f} | {o['bias']:+.4f} | {o['p99']:.3f} | "
+                         f"{np.sqrt(o['noise_variance']):.4f} | {o['seconds']:.1f} | {speed} |")
         lines.append(f"| | | GI Layers, equal error | {r['ours_equal_error_samples']:.1f} | | | | "
-                     f"{r['ours_equal_error_seconds']:.1f} | {r['speedup_equal_error']:.1f}x |")
+                     f"{np.sqrt(c['noise_variance']):.4f} | {r['ours_equal_error_seconds']:.1f} | "
+                     f"{r['speedup_equal_error']:.1f}x |")
     return "\n".join(lines)
 
 

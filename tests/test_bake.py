@@ -97,6 +97,54 @@ def test_tiles_change_nothing_but_the_noise():
     assert abs(z.mean()) < 4.5 / np.sqrt(z.size) and np.mean(np.abs(z) > 4.5) < 1e-3
 
 
+def outline_triangles(texels):
+    """Triangles with an edge on the outline of the square island the texels span."""
+    lo, hi = texels.reshape(-1, 2).min(axis=0), texels.reshape(-1, 2).max(axis=0)
+    a, b = texels, np.roll(texels, -1, axis=1)
+    on = np.zeros(texels.shape[:2], bool)
+    for axis in (0, 1):
+        for edge in (lo[axis], hi[axis]):
+            on |= (a[..., axis] == edge) & (b[..., axis] == edge)
+    return on.any(axis=1)
+
+
+def test_island_borders_are_the_edges_no_other_triangle_shares():
+    floor, uv = grid_floor(4)
+    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
+    texels = (mesh.uv[mesh.corners] * 64).astype(np.float32)
+    border = core_bake.uv_border(texels)
+    assert np.array_equal(border, outline_triangles(texels)) and border.sum() == 14
+    # A seam: the right half's UVs moved one texel apart make two islands, whose
+    # facing edges are borders too.
+    seamed = texels.copy()
+    right = texels.mean(axis=1)[:, 0] > 32
+    seamed[right, :, 0] += 1.0
+    expected = outline_triangles(seamed[right]), outline_triangles(seamed[~right])
+    border = core_bake.uv_border(seamed)
+    assert np.array_equal(border[right], expected[0]) and np.array_equal(border[~right], expected[1])
+    assert border.sum() > 14
+
+
+def test_a_dense_island_gets_the_margin_of_the_same_island_in_two_triangles():
+    # Margin texels reach out only from island-border triangles (uv_border), so a
+    # finely divided island must extend exactly as the same square as two triangles:
+    # the same margin texels, the same nearest points (the AO under a bar agrees
+    # within the noise of two 64-ray estimates).
+    bar = planar_quad("bar", [[0.4, -2, 0.15], [0.4, 2, 0.15], [0.6, 2, 0.15], [0.6, -2, 0.15]], (0.0, 0.0, -1.0))
+    results = []
+    for n in (1, 8):
+        floor, uv = grid_floor(n)
+        mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
+        results.append(core_bake.bake_uv(scene_with([floor, bar], 0.5), [mesh], (50, 50), 64, 0.5, margin=4, seed=n))
+    coarse, dense = results
+    assert dense.report["border_triangles"] == 30 and coarse.report["border_triangles"] == 2
+    assert np.array_equal(coarse.kind, dense.kind)
+    margin = dense.kind == 2
+    assert margin.sum() > 500
+    d, z = compare(coarse.ao, margin.astype(np.uint8), dense.ao, margin, 64)
+    assert abs(z.mean()) < 4.5 / np.sqrt(z.size) and np.mean(np.abs(z) > 4.5) < 5e-3
+
+
 def test_shared_edges_through_texel_centres_are_not_overlaps():
     # 8 x 8 quads over 0.1..0.9 of a 40-texel image: every quad diagonal runs through
     # texel centres; each centre must belong to exactly one triangle.
@@ -166,9 +214,11 @@ def test_corner_values_keep_sharp_creases_apart():
     mesh = build_mesh("fold", v, corners, normals, tris)
     bm = core_bake.bake_mesh("fold", mesh, np.eye(4), None)
     scene = scene_with([mesh], 1.0)
-    corner = core_bake.bake_vertices(scene, bm, 512, 1.0, domain="CORNER", points=16)
+    corner = core_bake.bake_vertices(scene, bm, 2048, 1.0, domain="CORNER", points=64)
     assert corner.values.shape == (8,)
-    assert np.allclose(corner.values[[0, 3]], corner.values[[4, 5]], atol=0.06)
+    # Noise of the difference: mostly where the 64 points fall (AO runs from 0.5 at the
+    # crease upwards); its standard deviation over 20 seeds was 0.018, so 5 of them.
+    assert np.allclose(corner.values[[0, 3]], corner.values[[4, 5]], atol=0.09)
     point = core_bake.bake_vertices(scene, bm, 512, 1.0, domain="POINT", points=16)
     assert point.values.shape == (6,)
     assert np.all((point.values > 0) & (point.values < 1))
@@ -231,11 +281,9 @@ def test_uv_bake_matches_cycles(case):
     # contact edge) and on the border texels of islands a few texels wide, where
     # which point of the face Cycles samples for a texel whose centre lies outside it
     # is reproduced only approximately (see bake_locate.frag).
-    # Blender 4.5's bake differs more at such texels (1.6% of the scan's beyond 4.5
-    # sigma, against 0.3% with Blender 5.3), for a reason not yet found.
-    import bpy
-
-    limit = 0.05 if case == "small_islands" else (0.005 if bpy.app.version >= (5, 0, 0) else 0.025)
+    # Blender 4.5 spreads a texel's samples over half a texel (RASTER_RULES); with a
+    # whole-texel footprint 1.5% of the scan's texels were beyond 4.5 sigma of its bake.
+    limit = 0.05 if case == "small_islands" else 0.005
     assert np.mean(np.abs(z) > 4.5) < limit
 
 

@@ -83,7 +83,7 @@ def test_area_light_penumbra_follows_the_visible_part_of_the_light():
     assert np.all(measured[xs < -0.01] == 1.0)
     penumbra = floor & (xs < width / 2 + 0.2)
     assert penumbra.sum() >= 6
-    # Noise of an R2-stratified ratio estimate is far below the binomial bound used here.
+    # Noise of a stratified (scrambled Sobol) ratio estimate is far below the binomial bound used here.
     sigma = np.sqrt(np.maximum(expected * (1 - expected), 1e-4) / samples)
     assert np.all(np.abs(measured[floor] - expected[floor]) < 4 * sigma[floor] + 0.01)
     assert np.all(measured[floor & (xs > width / 2 + 0.1)] == 1.0)

@@ -24,9 +24,13 @@ from ..core.scene import SceneArrays
 from .extract import GEOMETRY_TYPES, extract, mesh_arrays
 
 
-# Which texels Blender's bake fills (measured with Cycles' bake): from 5.0 every texel
-# whose square meets a face, before it those whose centre a face covers.
-CONSERVATIVE = bpy.app.version >= (5, 0, 0)
+# How Blender's bake rasterizes a UV layout (measured with Cycles' bake, tests/test_bake.py):
+# from 5.0 it fills every texel whose square meets a face and spreads a texel's samples
+# over the whole texel; 4.5 fills the texels whose centre a face covers and spreads them
+# over half a texel (on the scan scene at 64^2, 256 samples, mean z^2 against 4.5's bake:
+# 0.19 with a half-texel footprint, 1.00 with a whole one, 1.48 with none).
+RASTER_RULES = ({"conservative": True, "footprint": 1.0} if bpy.app.version >= (5, 0, 0)
+                else {"conservative": False, "footprint": 0.5})
 
 
 @dataclass
@@ -160,7 +164,7 @@ def bake_uv(names: list[str], size, samples: int = 128, distance: float | None =
     """Bake AO of ``names`` (all into one image) and store it as a datablock;
     returns (result, image)."""
     inputs = prepare(names, scene, view_layer, uv_map, True, distance)
-    options.setdefault("conservative", CONSERVATIVE)
+    options = {**RASTER_RULES, **options}
     result = core_bake.bake_uv(inputs.scene, inputs.meshes, size, samples, inputs.distance, progress, **options)
     result.report["extraction_seconds"] = inputs.extraction_seconds
     image = store_image(result, image_name or f"{names[0]}_AO")

@@ -65,7 +65,7 @@ class GI_LAYERS_OT_bake_ao(bpy.types.Operator):
                 inputs = bake.prepare(names, context.scene, context.view_layer, settings.uv_map or None, True, distance)
                 steps = core_bake.iter_bake_uv(inputs.scene, inputs.meshes, (settings.size, settings.size), settings.samples,
                                                inputs.distance, margin=settings.margin, margin_type=settings.margin_type,
-                                               conservative=bake.CONSERVATIVE)
+                                               **bake.RASTER_RULES)
                 image_name = settings.image_name or f"{names[0]}_AO"
 
                 def finish(result):

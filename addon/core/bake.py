@@ -13,17 +13,21 @@ the origin; Cycles, in float32 world space, loses it).
 UV bake, per tile of the image (memory stays bounded at any size):
 1. coverage (``bake_coverage.frag``): how many UV triangles own each texel centre; two
    or more is an overlap, refused (unless allowed) before any ray is traced;
-2. for each sub-texel pass: the locator (``bake_locate.vert/.frag``: triangle and
-   barycentric weights per texel, margin texels from the nearest triangle, extended or
-   unfolded into the adjacent face), the surface samples (``bake_points.frag``) and
-   ``raytrace.ao.trace_ao`` against the whole scene's grid, which holds every object
-   within the AO distance of the baked ones (other objects occlude too).
+2. the locator (``bake_locate.vert/.frag``): the triangle of each texel, and for margin
+   texels the nearest triangle's point, extended or unfolded into the adjacent face;
+   each UV triangle is drawn as its bounding box grown by a texel, and only those on an
+   island's border (``uv_border``) grown by the margin, so a dense mesh costs a few
+   fragments per texel, not a margin-wide box per triangle;
+3. for each sub-texel pass: the texels' sample points (``bake_subtexel.frag``), the
+   surface samples (``bake_points.frag``) and ``raytrace.ao.trace_ao`` against the whole
+   scene's grid, which holds every object within the AO distance of the baked ones
+   (other objects occlude too).
 
 Why sub-texel passes: Cycles' bake moves each sample's barycentrics by a random offset
-within the texel (a one-texel box filter), so its texel value is the texel's mean AO,
-not the AO at its centre. Where AO varies inside a texel (contact shadows) the two
-differ by more than the noise; ``subpixel`` passes on a 2D low-discrepancy pattern
-integrate the same box, splitting the rays between them.
+within the texel (a one-texel box filter; Blender 4.5 half a texel, measured), so its
+texel value is the texel's mean AO, not the AO at its centre. Where AO varies inside a
+texel (contact shadows) the two differ by more than the noise; ``subpixel`` passes on a
+2D low-discrepancy pattern integrate the same box, splitting the rays between them.
 
 Vertex bake: each vertex's value is the mean AO over its one-ring weighted by its
 piecewise-linear hat function (the lumped-mass L2 projection of the AO field onto
@@ -53,7 +57,6 @@ ROW_BITS = 10  # BAKE_ROW_BITS in the bake shaders
 NONE = 0xFFFFFFFF
 MARGIN_TYPES = ("EXTEND", "ADJACENT_FACES")  # Blender's bake.margin_type values
 DOMAINS = ("POINT", "CORNER")  # colour attribute domains
-R2 = (0.7548776662466927, 0.5698402909980532)  # Roberts' R2 sequence (1 / plastic number powers)
 
 
 class BakeError(GILayersError):
@@ -191,6 +194,27 @@ def adjacency(vertex_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return neighbour, packed
 
 
+def uv_border(uv_texels: np.ndarray) -> np.ndarray:
+    """Which triangles (T, 3, 2 UVs) have an edge no other triangle shares in UV space
+    (both endpoints bitwise equal): the island borders. A texel outside every island is
+    nearest to one of these, so only they need margin-wide boxes. Erring towards
+    "border" costs time only; the comparison is exact, so no true border is missed."""
+    t = uv_texels.shape[0]
+    if t == 0:
+        return np.zeros(0, bool)
+    bits = (np.ascontiguousarray(uv_texels, np.float32) + np.float32(0.0)).view(np.uint32)  # -0.0 -> 0.0
+    key = (bits[..., 0].astype(np.uint64) << np.uint64(32)) | bits[..., 1].astype(np.uint64)  # (T, 3)
+    a, b = key.ravel(), np.roll(key, -1, axis=1).ravel()
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    order = np.lexsort((hi, lo))
+    lo, hi = lo[order], hi[order]
+    same_as_next = (lo[1:] == lo[:-1]) & (hi[1:] == hi[:-1])
+    shared = np.zeros(3 * t, bool)
+    shared[order[1:][same_as_next]] = True
+    shared[order[:-1][same_as_next]] = True
+    return ~shared.reshape(t, 3).all(axis=1)
+
+
 @dataclass
 class BakeTextures:
     """The baked meshes' triangles on the GPU, concatenated (triangle ids are global)."""
@@ -280,9 +304,10 @@ def _radical_inverse(k: np.ndarray, base: int) -> np.ndarray:
 
 def subpixel_offsets(count: int) -> np.ndarray:
     """Sub-texel offsets in [-0.5, 0.5)^2 on the Halton (2, 3) sequence; the first is the
-    centre (as Cycles' first bake sample). Not R2: the ray directions of pass k are R2
-    points of the same index, and offsets moving in step with them would correlate the
-    two and undo the directions' stratification (measured: twice the variance)."""
+    centre (as Cycles' first bake sample). The ray directions of pass k are the Sobol
+    points of the same sample indices, but with their index scrambled per texel
+    (``common/sampling.glsl``), so offsets and directions do not move in step (offsets
+    correlated with the directions would undo their stratification)."""
     k = np.arange(count)
     return np.mod(0.5 + np.stack([_radical_inverse(k, 2), _radical_inverse(k, 3)], axis=1), 1.0) - 0.5
 
@@ -320,13 +345,15 @@ def _instance_buffer(ids: np.ndarray):
 
 def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, int], samples: int, distance: float,
                  margin: int = 16, margin_type: str = "EXTEND", seed: int = 0, subpixel: int = 32, tile: int = 1024,
-                 density: float = 2.0, memory_mb: float = 2048.0, allow_overlap: bool = False,
-                 batch: int = 8, conservative: bool = True) -> Iterator[float]:
+                 density: float = grid_build.DEFAULT_DENSITY, memory_mb: float = grid_build.DEFAULT_MEMORY_MB,
+                 allow_overlap: bool = False, batch: int = 8, conservative: bool = True,
+                 footprint: float = 1.0) -> Iterator[float]:
     """UV bake as a generator of progress fractions (for modal operators: one step per
     tile and pass); its return value (``StopIteration.value``) is the ``UVBakeResult``.
     ``scene`` and ``meshes`` are in the same bake frame. ``conservative``: bake every
     texel whose square meets a face, as Blender 5 does (False: texels whose centre a
-    face covers, as Blender 4.5)."""
+    face covers, as Blender 4.5). ``footprint``: the width in texels of the square a
+    texel's samples are spread over (1 as Blender 5's bake, 0.5 as 4.5's)."""
     w, h = (int(size[0]), int(size[1]))
     if w < 1 or h < 1 or w > 16384 or h > 16384:
         raise BakeError(f"bake size must be 1..16384 texels per side, got {w}x{h}")
@@ -334,6 +361,8 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
         raise BakeError(f"samples must be at least 1, got {samples}")
     if margin < 0:
         raise BakeError(f"margin must be 0 or more texels, got {margin}")
+    if not (0.0 <= footprint <= 1.0):
+        raise BakeError(f"the sample footprint must be 0..1 texel wide, got {footprint}")
     if margin_type not in MARGIN_TYPES:
         raise BakeError(f"margin type must be one of {', '.join(MARGIN_TYPES)}, got {margin_type!r}")
     if not (np.isfinite(distance) and distance > 0):
@@ -355,7 +384,11 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
             raise BakeError(
                 f"the UV map of {', '.join(repr(m.name) for m in meshes)} has no area (every face's UVs are "
                 "collapsed to a point or a line): unwrap it first")
-        reach = margin + 3.0  # texels: the margin, the half texel of a square, rounding
+        # Box growth in texels: a texel whose square meets a triangle has its centre
+        # within half a texel of it (plus rounding); island borders add the margin.
+        inner_reach, border_reach = 1.5, margin + 3.0
+        border = uv_border(data.uv_texels)
+        reach = np.where(border, border_reach, inner_reach)[:, None]
         box_lo, box_hi = uv.min(axis=1) - reach, uv.max(axis=1) + reach
         outside = int(np.count_nonzero((uv.max(axis=1) <= 0).any(axis=1) | (uv.min(axis=1) >= (w, h)).any(axis=1)))
         usable = np.flatnonzero(uv_area > 0)
@@ -369,6 +402,23 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
         coverage_prog = gl.program("bake_locate.vert", "bake_coverage.frag")
         uv_textures = {"u_bake_uvs": data.uvs, "u_bake_adjacent": data.adjacent}
 
+        def draw_boxes(prog, fbo, x0, y0, tw, th, groups, uniforms):
+            """Each (triangle ids, reach) group as instanced boxes into one tile."""
+            for ids, group_reach in groups:
+                if ids.size == 0:
+                    continue
+                buf = _instance_buffer(ids)
+                vao = ctx.vertex_array(prog, [(buf, "1i /i", "in_triangle")])
+                try:
+                    fbo.use()
+                    ctx.viewport = (0, 0, tw, th)
+                    _bind(prog, uv_textures, {"u_tile_origin": (float(x0), float(y0)),
+                                              "u_tile_size": (float(tw), float(th)), "u_reach": group_reach, **uniforms})
+                    vao.render(ctx.TRIANGLES, vertices=6, instances=int(ids.size))
+                finally:
+                    vao.release()
+                    buf.release()
+
         # 1. coverage, all tiles, before any ray: overlaps are refused early.
         covered = overlapping = 0
         for (x0, y0, tw, th), ids in zip(tiles, tile_ids):
@@ -376,25 +426,19 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
                 continue
             count_tex = ctx.texture((tw, th), 1, dtype="f4")
             fbo = ctx.framebuffer(color_attachments=[count_tex])
-            buf = _instance_buffer(ids)
-            vao = ctx.vertex_array(coverage_prog, [(buf, "1i /i", "in_triangle")])
             try:
-                fbo.use()
-                ctx.viewport = (0, 0, tw, th)
                 fbo.clear(0.0, 0.0, 0.0, 0.0)
-                _bind(coverage_prog, uv_textures, {"u_tile_origin": (float(x0), float(y0)), "u_tile_size": (float(tw), float(th)),
-                                                    "u_reach": reach})
                 ctx.enable(ctx.BLEND)
                 ctx.blend_func = ctx.ONE, ctx.ONE
-                vao.render(ctx.TRIANGLES, vertices=6, instances=int(ids.size))
+                draw_boxes(coverage_prog, fbo, x0, y0, tw, th, [(ids, inner_reach)], {})
                 ctx.disable(ctx.BLEND)
                 counts = np.frombuffer(count_tex.read(), np.float32)
                 covered += int(np.count_nonzero(counts >= 1))
                 overlapping += int(np.count_nonzero(counts >= 2))
             finally:
                 ctx.disable(ctx.BLEND)
-                for obj in (vao, buf, fbo, count_tex):
-                    obj.release()
+                fbo.release()
+                count_tex.release()
         if covered == 0:
             raise BakeError(
                 f"the UV map of {', '.join(repr(m.name) for m in meshes)} covers no texel of the {w}x{h} image "
@@ -412,65 +456,68 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
 
         passes = max(1, min(int(subpixel), samples))
         per_pass = split(samples, passes)
-        jitters = subpixel_offsets(passes)
+        jitters = subpixel_offsets(passes) * footprint
         ao = np.zeros((h, w), np.float32)
         kind = np.zeros((h, w), np.uint8)
         total_work = sum(ids.size > 0 for ids in tile_ids) * passes
         done = 0
-        trace_seconds = 0.0
+        locate_seconds = trace_seconds = 0.0
         for tile_index, ((x0, y0, tw, th), ids) in enumerate(zip(tiles, tile_ids)):
             if ids.size == 0:
                 continue
-            loc_tex = ctx.texture((tw, th), 4, dtype="f4")
-            loc_tex.filter = (ctx.NEAREST, ctx.NEAREST)
+            loc_tex, point_tex = (ctx.texture((tw, th), 4, dtype="f4") for _ in range(2))
+            for tex in (loc_tex, point_tex):
+                tex.filter = (ctx.NEAREST, ctx.NEAREST)
             depth = ctx.depth_texture((tw, th))
             loc_fbo = ctx.framebuffer(color_attachments=[loc_tex], depth_attachment=depth)
+            point_fbo = ctx.framebuffer(color_attachments=[point_tex])
             surfaces, surf_fbo = surface_targets((tw, th))
-            buf = _instance_buffer(ids)
-            vao = ctx.vertex_array(locate, [(buf, "1i /i", "in_triangle")])
             total = np.zeros((th, tw), np.float64)
             try:
+                t2 = time.perf_counter()
+                loc_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+                ctx.enable(ctx.DEPTH_TEST)
+                ctx.depth_func = "<"
+                tile_border = border[ids]
+                draw_boxes(locate, loc_fbo, x0, y0, tw, th,
+                           [(ids[~tile_border], inner_reach), (ids[tile_border], border_reach)],
+                           {"u_margin": float(margin), "u_adjacent": int(margin_type == "ADJACENT_FACES"),
+                            "u_conservative": int(bool(conservative))})
+                ctx.disable(ctx.DEPTH_TEST)
+                loc = np.frombuffer(loc_tex.read(), np.float32).reshape(th, tw, 4)
+                kind[y0:y0 + th, x0:x0 + tw] = np.rint(loc[..., 3]).astype(np.uint8)
+                locate_seconds += time.perf_counter() - t2
                 for j in range(passes):
-                    loc_fbo.use()
-                    ctx.viewport = (0, 0, tw, th)
-                    loc_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-                    _bind(locate, uv_textures, {
-                        "u_tile_origin": (float(x0), float(y0)), "u_tile_size": (float(tw), float(th)),
-                        "u_reach": reach, "u_margin": float(margin), "u_jitter": tuple(float(x) for x in jitters[j]),
-                        "u_adjacent": int(margin_type == "ADJACENT_FACES"),
-                        "u_conservative": int(bool(conservative))})
-                    ctx.enable(ctx.DEPTH_TEST)
-                    ctx.depth_func = "<"
-                    vao.render(ctx.TRIANGLES, vertices=6, instances=int(ids.size))
-                    ctx.disable(ctx.DEPTH_TEST)
-                    if j == 0:
-                        loc = np.frombuffer(loc_tex.read(), np.float32).reshape(th, tw, 4)
-                        kind[y0:y0 + th, x0:x0 + tw] = np.rint(loc[..., 3]).astype(np.uint8)
+                    gl.fullscreen("bake_subtexel.frag", point_fbo,
+                                  {"u_locator": loc_tex, **uv_textures},
+                                  {"u_tile_origin": (float(x0), float(y0)), "u_jitter": tuple(float(x) for x in jitters[j])})
                     gl.fullscreen("bake_points.frag", surf_fbo,
-                                  {"u_locator": loc_tex, "u_bake_vertices": data.vertices, "u_bake_normals": data.normals})
-                    t2 = time.perf_counter()
+                                  {"u_locator": point_tex, "u_bake_vertices": data.vertices, "u_bake_normals": data.normals})
+                    t3 = time.perf_counter()
                     # One seed per tile and the sequence continued across passes: the
                     # directions stay one stratified set while the passes move the points.
                     part = trace_ao(grid, {name: surfaces[name] for name in SURFACE_TEXTURES}, (tw, th), per_pass[j],
                                     distance, _seed(seed, tile_index), batch, first_sample=sum(per_pass[:j]))
-                    trace_seconds += time.perf_counter() - t2
+                    trace_seconds += time.perf_counter() - t3
                     total += part.astype(np.float64) * per_pass[j]
                     done += 1
                     yield done / total_work
             finally:
                 ctx.disable(ctx.DEPTH_TEST)
-                for obj in (vao, buf, loc_fbo, depth, loc_tex, surf_fbo, *surfaces.values()):
+                for obj in (loc_fbo, point_fbo, depth, loc_tex, point_tex, surf_fbo, *surfaces.values()):
                     obj.release()
             ao[y0:y0 + th, x0:x0 + tw] = (total / samples).astype(np.float32)
         ao[kind == 0] = 0.0
+        timings["locate_seconds"] = locate_seconds
         timings["trace_seconds"] = trace_seconds
         timings["total_seconds"] = time.perf_counter() - t0
         report = {
             "target": "uv", "size": [w, h], "samples": samples, "subpixel_passes": passes, "distance": float(distance),
             "margin": margin, "margin_type": margin_type, "seed": seed, "tile": int(tile),
-            "conservative": bool(conservative),
+            "conservative": bool(conservative), "footprint": float(footprint),
             "objects": [m.name for m in meshes], "triangles": int(data.count),
             "zero_area_uv_triangles": zero_uv, "triangles_outside_uv_square": outside,
+            "border_triangles": int(np.count_nonzero(border)),
             "texels_inside": int(np.count_nonzero(kind == 1)), "texels_margin": int(np.count_nonzero(kind == 2)),
             "overlapping_texels": overlapping, "grid": grid_stats, **timings,
         }
@@ -597,7 +644,8 @@ POINTS_PER_DRAW = 1 << 20
 
 
 def _iter_bake_vertices(scene: SceneArrays, mesh: BakeMesh, samples: int, distance: float, domain: str = "POINT",
-                       points: int = 16, seed: int = 0, density: float = 2.0, memory_mb: float = 2048.0,
+                       points: int = 16, seed: int = 0, density: float = grid_build.DEFAULT_DENSITY,
+                       memory_mb: float = grid_build.DEFAULT_MEMORY_MB,
                        batch: int = 8) -> Iterator[float]:
     """Per-vertex (POINT) or per-corner (CORNER) AO as a generator of progress fractions;
     returns a ``VertexBakeResult``. ``samples`` rays per vertex in all, shared by its

@@ -1,14 +1,13 @@
 #version 410 core
-// Which surface point each bake texel stands for: a triangle and barycentric weights
-// (the "locator"), from which bake_points.frag builds the surface samples.
+// Which surface point each bake texel stands for: a triangle, and for margin texels
+// barycentric weights (the "locator"). Drawn once per tile; bake_subtexel.frag then
+// gives the texels inside the faces their sample point for each sub-texel pass.
 //
 // Texels whose square meets a triangle belong to it, as Blender 5's bake rasterizer
 // fills them (measured against Cycles: every texel is baked whose square meets a face;
-// Blender 4.5 bakes the texels whose centre a face covers, u_conservative = 0); where several do, the one owning the centre wins
-// (uv_triangle.glsl's ownership rule), then the nearest. They sample the triangle at
-// the centre plus this pass' sub-texel offset. Cycles' bake does the same per sample (init_from_bake: the barycentrics moved by the
-// texel's differentials times the filter offset, a one-texel box filter) and folds
-// points that leave the triangle back in by mirror repeat; so does this pass.
+// Blender 4.5 bakes the texels whose centre a face covers, u_conservative = 0); where
+// several do, the one owning the centre wins (uv_triangle.glsl's ownership rule), then
+// the nearest.
 //
 // Texels outside every triangle whose square, grown by the margin, meets one (a
 // dilation by `margin` texels, 8-connected as Blender's margin filter grows) get the
@@ -18,26 +17,18 @@
 // edge in 3D (a similarity map taking the edge's UVs in one face to its UVs in the
 // other, the outside of one face to the inside of the other) and samples there,
 // which is what Blender's adjacent-faces margin copies from the neighbour's island.
+// Only triangles on an island's border can be nearest to a texel outside the islands,
+// so only they are drawn margin-wide (addon/core/bake.py, uv_border).
 
 #include "bake/uv_triangle.glsl"
 
 uniform vec2 u_tile_origin;
-uniform vec2 u_jitter;     // this pass' sub-texel offset, in [-0.5, 0.5)^2
 uniform float u_margin;    // texels
 uniform int u_adjacent;    // 1: adjacent-faces margin, 0: extend
 uniform int u_conservative; // 1: every texel whose square meets a face (Blender 5), 0: texel centres (Blender 4)
 
 flat in uint v_triangle;
-out vec4 out_locator;      // x triangle (uint bits), y, z weights of corners 1 and 2, w 1 inside / 2 margin
-
-// Cycles' bake_clamp_mirror_repeat: fold u back into [0, m] like GL's mirrored repeat.
-float mirror_repeat(float u, float m) {
-    if (m <= 0.0) return 0.0;
-    float x = u / m;
-    float f = floor(x);
-    x -= f;
-    return ((int(f) & 1) != 0 ? 1.0 - x : x) * m;
-}
+out vec4 out_locator;      // x triangle (uint bits), y, z weights of corners 1 and 2 (margin texels), w 1 inside / 2 margin
 
 // A texel's square, moved by a thousandth of a texel up and right: Blender's bake
 // rasterizer takes a texel whose square only touches a face at the square's upper or
@@ -59,15 +50,7 @@ void main() {
     int edge;
     float d = owned ? 0.0 : sqrt(nearest_on_triangle(v, p, w, edge));
     if (owned || (u_conservative == 1 && square_overlaps(v, area, p - SQUARE_HALF + SQUARE_SHIFT, p + SQUARE_HALF + SQUARE_SHIFT))) {
-        // Folded as bake_clamp_mirror_repeat folds (u, v): the first weight into [0, 1],
-        // the second into [0, 1 - first]. Which corners Cycles' u and v weigh was
-        // chosen by measurement (tests/test_bake.py: small islands, where most texels
-        // are border texels, agree best with corner 0 folded first).
-        vec3 b = barycentric(v, area, p + u_jitter);
-        float w0 = mirror_repeat(b.x, 1.0);
-        float w1 = mirror_repeat(b.y, 1.0 - w0);
-        vec2 w12 = vec2(w1, max(0.0, 1.0 - w0 - w1));
-        out_locator = vec4(uintBitsToFloat(v_triangle), w12, 1.0);
+        out_locator = vec4(uintBitsToFloat(v_triangle), 0.0, 0.0, 1.0);
         gl_FragDepth = owned ? 0.0 : 0.1 + 0.1 * d;  // the owner first, then the nearest
         return;
     }

@@ -1,15 +1,16 @@
 #version 410 core
-// One screen-aligned box per UV triangle (its UV bounds grown by the bake margin),
-// drawn instanced into a tile of the bake image; bake_locate.frag decides per texel.
-// A box instead of the triangle itself: texels outside the triangle but within the
-// margin must reach the fragment shader too (a conservative, margin-wide raster).
+// One screen-aligned box per UV triangle (its UV bounds grown by u_reach texels),
+// drawn instanced into a tile of the bake image; bake_locate.frag or
+// bake_coverage.frag decides per texel. A box instead of the triangle itself: texels
+// whose square only touches the triangle, and for island-border triangles the texels
+// within the margin, must reach the fragment shader too (a conservative raster).
 
 #include "bake/uv_triangle.glsl"
 
 in int in_triangle;          // per instance
 uniform vec2 u_tile_origin;  // texel coordinates of the tile's lower-left corner
 uniform vec2 u_tile_size;    // texels
-uniform float u_reach;       // margin + 1 texel
+uniform float u_reach;       // texels
 
 flat out uint v_triangle;
 

@@ -5,10 +5,9 @@
 // (any hit ends it). Adds the batch's unoccluded count to the running sum; the last
 // batch also divides by the total count (u_scale), leaving the unoccluded fraction.
 //
-// Samples are a 2D low-discrepancy sequence (R2, Roberts 2018, "The Unreasonable
-// Effectiveness of Quasirandom Sequences") offset per pixel by a hash (Cranley &
-// Patterson 1976 rotation), so sample i of every batch continues one sequence: the
-// estimate converges progressively, and pixels decorrelate. Disk samples use Shirley &
+// Samples are Owen-scrambled Sobol points (common/sampling.glsl), scrambled per pixel,
+// so sample i of every batch continues one stratified set: the estimate converges
+// progressively, and pixels decorrelate. Disk samples use Shirley &
 // Chiu's concentric map (1997), lifted to the hemisphere (Malley's method), as Cycles'
 // sample_cos_hemisphere does.
 
@@ -49,11 +48,10 @@ void main() {
     float sum = texelFetch(u_previous, texel, 0).r;
     Surface s = surface_at(texel);
     if (!s.valid) { out_unoccluded = 0.0; return; }
-    vec2 rotation = hash3(uvec3(uvec2(texel), u_seed)).xy;
+    uint pixel_seed = pcg3d(uvec3(uvec2(texel), u_seed)).x;
     mat3 frame = basis(s.n);
     for (int i = 0; i < u_samples; i++) {
-        float k = float(u_first_sample + i);
-        vec2 u = fract(rotation + k * vec2(0.7548776662, 0.5698402910));
+        vec2 u = sobol_owen_2d(uint(u_first_sample + i), pixel_seed);
         vec2 disk = concentric_disk(u);
         vec3 l = frame * vec3(disk, sqrt(max(0.0, 1.0 - dot(disk, disk))));
         vec3 o = ray_origin(s, l);

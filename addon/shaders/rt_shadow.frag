@@ -7,8 +7,8 @@
 // the unshadowed fraction of the lights' direct irradiance. w counts samples of
 // pixels with a surface.
 //
-// Samples: the R2 sequence (Roberts 2018) with a per-pixel, per-light Cranley-Patterson
-// rotation from a hash, as rt_ao.frag.
+// Samples: Owen-scrambled Sobol points (common/sampling.glsl), one scrambled set per
+// pixel and light, as rt_ao.frag.
 
 #include "common/sampling.glsl"
 #include "common/terminator.glsl"
@@ -31,10 +31,9 @@ void main() {
     for (int l = 0; l < u_light_count; l++) {
         Light light = light_at(l);
         if (!light.cast_shadow) continue;
-        vec2 rotation = hash3(uvec3(uvec2(texel), u_seed ^ (uint(l) * 0x9E3779B9u))).xy;
+        uint pixel_seed = pcg3d(uvec3(uvec2(texel), u_seed ^ (uint(l) * 0x9E3779B9u))).x;
         for (int i = 0; i < u_samples; i++) {
-            float k = float(u_first_sample + i);
-            vec2 u = fract(rotation + k * vec2(0.7548776662, 0.5698402910));
+            vec2 u = sobol_owen_2d(uint(u_first_sample + i), pixel_seed);
             vec3 wi; float dist; vec3 e;
             if (!sample_light(light, s.p, s.n, u, wi, dist, e)) continue;
             float y = luminance(e);

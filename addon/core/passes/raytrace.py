@@ -66,10 +66,8 @@ class GridPass(Pass):
     needs = ("gbuffer",)
     makes = ("grid",)
     parameters = {
-        # 8: measured at 1M triangles (scripts/bench_raytrace.py, README): against 2, primary
-        # rays 1.5x and AO rays 1.7x faster for 1.5x the memory; 16 adds ~15 % for 1.5x more.
-        "density": Param(8.0, 0.01, 64.0, "grid cells per triangle (the resolution heuristic's lambda)"),
-        "memory_mb": Param(2048.0, 16.0, 1.0e6, "refuse to build a grid needing more memory than this (MB)"),
+        "density": Param(grid_build.DEFAULT_DENSITY, 0.01, 64.0, "grid cells per triangle (the resolution heuristic's lambda)"),
+        "memory_mb": Param(grid_build.DEFAULT_MEMORY_MB, 16.0, 1.0e6, "refuse to build a grid needing more memory than this (MB)"),
     }
 
     def run(self, frame: Frame) -> None:

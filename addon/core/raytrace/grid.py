@@ -33,6 +33,11 @@ from ..errors import GILayersError
 from .triangles import Triangles
 
 MAX_CELLS_PER_AXIS = 1024
+# Cells per triangle (lambda). 8: measured at 1M triangles (scripts/bench_raytrace.py,
+# README): against 2, primary rays 1.5x and AO rays 1.7x faster for 1.5x the memory; 16
+# adds ~15 % for 1.5x more. The bakes measured the same (512^2, 3 scenes: 10-20 %).
+DEFAULT_DENSITY = 8.0
+DEFAULT_MEMORY_MB = 2048.0
 SAT_CHUNK = 1 << 20  # pairs tested at once: bounds the float64 temporaries (~0.4 GB)
 BYTES_PER_PAIR_BUILD = 40  # cell id (int64), triangle (int64), sort keys and order while building
 BYTES_PER_TRIANGLE_GPU = 72  # 3 vertices + 3 normals, float32
