@@ -171,6 +171,9 @@ def test_uv_problems_are_refused_with_a_clear_message():
     assert core_bake.bake_uv(scene, [bad], (16, 16), 1, 1.0, allow_overlap=True).report["overlapping_texels"] > 0
     with pytest.raises(BakeError, match="NaN"):
         core_bake.bake_mesh("floor", floor, np.eye(4), np.full_like(uv, np.nan))
+    good = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
+    with pytest.raises(BakeError, match="footprint"):
+        core_bake.bake_uv(scene, [good], (16, 16), 1, 1.0, footprint=1.5)
 
 
 def test_vertex_values_average_the_neighbourhood_instead_of_point_sampling():
