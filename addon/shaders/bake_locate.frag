@@ -17,6 +17,8 @@
 // edge in 3D (a similarity map taking the edge's UVs in one face to its UVs in the
 // other, the outside of one face to the inside of the other) and samples there,
 // which is what Blender's adjacent-faces margin copies from the neighbour's island.
+// Across a mesh border there is no neighbour: the texel is extended (Blender leaves
+// it unbaked, a hole in the margin that mip-maps would bleed).
 // Only triangles on an island's border can be nearest to a texel outside the islands,
 // so only they are drawn margin-wide (addon/core/bake.py, uv_border).
 
