@@ -145,6 +145,23 @@ def test_a_dense_island_gets_the_margin_of_the_same_island_in_two_triangles():
     assert abs(z.mean()) < 4.5 / np.sqrt(z.size) and np.mean(np.abs(z) > 4.5) < 5e-3
 
 
+def test_adjacent_faces_margins_extend_across_mesh_borders():
+    # A floor's outline is a mesh border: no face lies across it to unfold into, so
+    # the adjacent-faces margin extends there (Blender leaves such texels unbaked), and
+    # reads what the extend margin reads, within the noise of two 64-ray estimates.
+    bar = planar_quad("bar", [[0.4, -2, 0.15], [0.4, 2, 0.15], [0.6, 2, 0.15], [0.6, -2, 0.15]], (0.0, 0.0, -1.0))
+    floor, uv = grid_floor(2)
+    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
+    scene = scene_with([floor, bar], 0.5)
+    extend = core_bake.bake_uv(scene, [mesh], (50, 50), 64, 0.5, margin=3, margin_type="EXTEND", seed=1)
+    adjacent = core_bake.bake_uv(scene, [mesh], (50, 50), 64, 0.5, margin=3, margin_type="ADJACENT_FACES", seed=2)
+    assert (adjacent.kind[extend.kind > 0] > 0).all()
+    both = (extend.kind == 2) & (adjacent.kind == 2)
+    assert both.sum() > 400
+    d, z = compare(extend.ao, both.astype(np.uint8), adjacent.ao, both, 64)
+    assert abs(z.mean()) < 4.5 / np.sqrt(z.size) and np.mean(np.abs(z) > 4.5) < 5e-3
+
+
 def test_shared_edges_through_texel_centres_are_not_overlaps():
     # 8 x 8 quads over 0.1..0.9 of a 40-texel image: every quad diagonal runs through
     # texel centres; each centre must belong to exactly one triangle.
