@@ -85,7 +85,7 @@ def main() -> int:
         cycles_again, _, _ = bake.cycles_bake(name, size, args.samples, 0, seed=12)
         builder()
         both = ref_mask & cycles_mask
-        ours = []
+        ours, kinds, pairs = [], [], []
         for n in our_samples:
             runs = []
             for seed in (3, 4):
@@ -93,12 +93,12 @@ def main() -> int:
                 result, _ = bake.bake_uv([name], size, n, margin=0, seed=seed)  # reads its result back: finished
                 runs.append((result, time.perf_counter() - started))
             (result, seconds), (result_again, _) = runs
-            ours.append({"samples": n, "seconds": seconds, "kind": result.kind, "ao": (result.ao, result_again.ao),
-                         "report": result.report})
-        inside = both & np.logical_and.reduce([o["kind"] == 1 for o in ours])
+            ours.append({"samples": n, "seconds": seconds, "report": result.report})
+            kinds.append(result.kind)
+            pairs.append((result.ao, result_again.ao))
+        inside = both & np.logical_and.reduce([kind == 1 for kind in kinds])
         cycles_stats = {**stats(cycles, ref, inside), "noise_variance": noise_variance(cycles, cycles_again, inside)}
-        for o in ours:
-            a, b = o.pop("ao")
+        for o, (a, b) in zip(ours, pairs):
             o.update(stats(a, ref, inside), noise_variance=noise_variance(a, b, inside))
         equal_samples = equal_variance_samples([o["samples"] for o in ours], [o["noise_variance"] for o in ours],
                                                cycles_stats["noise_variance"])
@@ -108,8 +108,8 @@ def main() -> int:
         rows.append({
             "scene": scene_name, "object": name, "size": args.size, "samples": args.samples,
             "reference_samples": args.reference_samples, "texels": int(inside.sum()),
-            "mask_differs": int(np.count_nonzero((ours[0].pop("kind") > 0) != ref_mask)),
-            "ours": [{k: v for k, v in o.items() if k != "kind"} for o in ours],
+            "mask_differs": int(np.count_nonzero((kinds[0] > 0) != ref_mask)),
+            "ours": ours,
             "cycles": {**cycles_stats, "seconds": cycles_seconds},
             "reference_seconds": ref_seconds,
             "ours_equal_error_samples": equal_samples,
