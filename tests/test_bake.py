@@ -123,6 +123,21 @@ def test_island_borders_are_the_edges_no_other_triangle_shares():
     border = core_bake.uv_border(seamed)
     assert np.array_equal(border[right], expected[0]) and np.array_equal(border[~right], expected[1])
     assert border.sum() > 14
+    # Two copies of one layout (overlaps allowed: mirrored halves often share UVs): an
+    # outline edge is met twice, by faces on the same side, so it stays a border.
+    single = core_bake.uv_border(texels)
+    assert np.array_equal(core_bake.uv_border(np.concatenate([texels, texels])), np.concatenate([single, single]))
+
+
+def test_stacked_islands_keep_their_whole_margin():
+    floor, uv = grid_floor(4)
+    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
+    twin = core_bake.bake_mesh("twin", floor, np.eye(4), uv)
+    scene = scene_with([floor], 1.0)
+    alone = core_bake.bake_uv(scene, [mesh], (48, 48), 1, 1.0, margin=6)
+    stacked = core_bake.bake_uv(scene, [mesh, twin], (48, 48), 1, 1.0, margin=6, allow_overlap=True)
+    assert stacked.report["overlapping_texels"] > 0
+    assert np.array_equal(alone.kind, stacked.kind) and (alone.kind == 2).sum() > 300
 
 
 def test_a_dense_island_gets_the_margin_of_the_same_island_in_two_triangles():

@@ -195,23 +195,33 @@ def adjacency(vertex_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def uv_border(uv_texels: np.ndarray) -> np.ndarray:
-    """Which triangles (T, 3, 2 UVs) have an edge no other triangle shares in UV space
-    (both endpoints bitwise equal): the island borders. A texel outside every island is
-    nearest to one of these, so only they need margin-wide boxes. Erring towards
-    "border" costs time only; the comparison is exact, so no true border is missed."""
+    """Which triangles (T, 3, 2 UVs) have an edge that no triangle on its other side
+    shares in UV space (both endpoints bitwise equal): the island borders. A texel
+    outside every island is nearest to one of these, so only they need margin-wide
+    boxes. An edge counts as inside an island only where faces lie on both of its
+    sides: stacked islands (overlaps allowed, mirrored halves sharing a layout) and
+    folds keep their outlines. Erring towards "border" costs time only; the comparison
+    is exact, so no true border is missed. Give it the triangles with UV area only."""
     t = uv_texels.shape[0]
     if t == 0:
         return np.zeros(0, bool)
-    bits = (np.ascontiguousarray(uv_texels, np.float32) + np.float32(0.0)).view(np.uint32)  # -0.0 -> 0.0
+    v = np.ascontiguousarray(uv_texels, np.float32) + np.float32(0.0)  # -0.0 -> 0.0
+    bits = v.view(np.uint32)
     key = (bits[..., 0].astype(np.uint64) << np.uint64(32)) | bits[..., 1].astype(np.uint64)  # (T, 3)
     a, b = key.ravel(), np.roll(key, -1, axis=1).ravel()
+    # Which side of the edge, walked from its lower to its higher key, the third corner lies on
+    # (float32 products are exact in float64; only a degenerate triangle gives 0).
+    p, q, r = (np.roll(v, -k, axis=1).reshape(-1, 2).astype(np.float64) for k in range(3))
+    flip = a > b
+    p, q = np.where(flip[:, None], q, p), np.where(flip[:, None], p, q)
+    side = np.sign((q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0]))
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     order = np.lexsort((hi, lo))
-    lo, hi = lo[order], hi[order]
-    same_as_next = (lo[1:] == lo[:-1]) & (hi[1:] == hi[:-1])
+    lo, hi, side = lo[order], hi[order], side[order]
+    group = np.cumsum(np.r_[True, (lo[1:] != lo[:-1]) | (hi[1:] != hi[:-1])]) - 1
+    both_sides = (np.bincount(group, weights=side > 0) > 0) & (np.bincount(group, weights=side < 0) > 0)
     shared = np.zeros(3 * t, bool)
-    shared[order[1:][same_as_next]] = True
-    shared[order[:-1][same_as_next]] = True
+    shared[order] = both_sides[group]
     return ~shared.reshape(t, 3).all(axis=1)
 
 
@@ -387,11 +397,12 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
         # Box growth in texels: a texel whose square meets a triangle has its centre
         # within half a texel of it (plus rounding); island borders add the margin.
         inner_reach, border_reach = 1.5, margin + 3.0
-        border = uv_border(data.uv_texels)
+        usable = np.flatnonzero(uv_area > 0)
+        border = np.zeros(data.count, bool)
+        border[usable] = uv_border(data.uv_texels[usable])  # a collapsed face shares no edge
         reach = np.where(border, border_reach, inner_reach)[:, None]
         box_lo, box_hi = uv.min(axis=1) - reach, uv.max(axis=1) + reach
         outside = int(np.count_nonzero((uv.max(axis=1) <= 0).any(axis=1) | (uv.min(axis=1) >= (w, h)).any(axis=1)))
-        usable = np.flatnonzero(uv_area > 0)
         tiles = list(_tiles((w, h), max(16, int(tile))))
         tile_ids = []
         for x0, y0, tw, th in tiles:
