@@ -316,7 +316,7 @@ def test_uv_bake_matches_cycles(case):
     # contact edge) and on the border texels of islands a few texels wide, where
     # which point of the face Cycles samples for a texel whose centre lies outside it
     # is reproduced only approximately (see bake_locate.frag).
-    # Blender 4.5 spreads a texel's samples over half a texel (RASTER_RULES); with a
+    # Blender 4.5 (to 5.1) spreads a texel's samples over half a texel (RASTER_RULES); with a
     # whole-texel footprint 1.5% of the scan's texels were beyond 4.5 sigma of its bake.
     limit = 0.05 if case == "small_islands" else 0.005
     assert np.mean(np.abs(z) > 4.5) < limit

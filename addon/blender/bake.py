@@ -24,13 +24,15 @@ from ..core.scene import SceneArrays
 from .extract import GEOMETRY_TYPES, extract, mesh_arrays
 
 
-# How Blender's bake rasterizes a UV layout (measured with Cycles' bake, tests/test_bake.py):
-# from 5.0 it fills every texel whose square meets a face and spreads a texel's samples
-# over the whole texel; 4.5 fills the texels whose centre a face covers and spreads them
-# over half a texel (on the scan scene at 64^2, 256 samples, mean z^2 against 4.5's bake:
-# 0.19 with a half-texel footprint, 1.00 with a whole one, 1.48 with none).
-RASTER_RULES = ({"conservative": True, "footprint": 1.0} if bpy.app.version >= (5, 0, 0)
-                else {"conservative": False, "footprint": 0.5})
+# How Blender's bake rasterizes a UV layout, measured against Cycles' bake at 64^2, 256
+# samples (tests/test_bake.py's scenes; Blender 4.5.15, 5.0.1, 5.1.2 and 5.3.0 as bpy,
+# 5.2.2 as Debian's binary in tests/real_blender). Which texels: from 5.3 every texel
+# whose square meets a face, before it those whose centre a face covers (the other
+# rule differs by 96-288 texels of 1,500-3,500). Where a texel's samples spread: from
+# 5.2 over the whole texel, before it over half a texel (scan, mean z^2 against the
+# bake: 5.1.2 0.18 with half a texel and 1.00 with a whole one; 5.2.2 1.05 and 0.33).
+RASTER_RULES = {"conservative": bpy.app.version >= (5, 3, 0),
+                "footprint": 1.0 if bpy.app.version >= (5, 2, 0) else 0.5}
 
 
 @dataclass

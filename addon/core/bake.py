@@ -24,7 +24,7 @@ UV bake, per tile of the image (memory stays bounded at any size):
    (other objects occlude too).
 
 Why sub-texel passes: Cycles' bake moves each sample's barycentrics by a random offset
-within the texel (a one-texel box filter; Blender 4.5 half a texel, measured), so its
+within the texel (a one-texel box filter; Blender 4.5-5.1 half a texel, measured), so its
 texel value is the texel's mean AO, not the AO at its centre. Where AO varies inside a
 texel (contact shadows) the two differ by more than the noise; ``subpixel`` passes on a
 2D low-discrepancy pattern integrate the same box, splitting the rays between them.
@@ -361,9 +361,9 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
     """UV bake as a generator of progress fractions (for modal operators: one step per
     tile and pass); its return value (``StopIteration.value``) is the ``UVBakeResult``.
     ``scene`` and ``meshes`` are in the same bake frame. ``conservative``: bake every
-    texel whose square meets a face, as Blender 5 does (False: texels whose centre a
-    face covers, as Blender 4.5). ``footprint``: the width in texels of the square a
-    texel's samples are spread over (1 as Blender 5's bake, 0.5 as 4.5's)."""
+    texel whose square meets a face, as Blender 5.3 does (False: texels whose centre a
+    face covers, as Blender 4.5-5.2). ``footprint``: the width in texels of the square a
+    texel's samples are spread over (1 as Blender 5.2+'s bake, 0.5 as 4.5-5.1's)."""
     w, h = (int(size[0]), int(size[1]))
     if w < 1 or h < 1 or w > 16384 or h > 16384:
         raise BakeError(f"bake size must be 1..16384 texels per side, got {w}x{h}")

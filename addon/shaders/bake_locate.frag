@@ -3,9 +3,9 @@
 // barycentric weights (the "locator"). Drawn once per tile; bake_subtexel.frag then
 // gives the texels inside the faces their sample point for each sub-texel pass.
 //
-// Texels whose square meets a triangle belong to it, as Blender 5's bake rasterizer
+// Texels whose square meets a triangle belong to it, as Blender 5.3's bake rasterizer
 // fills them (measured against Cycles: every texel is baked whose square meets a face;
-// Blender 4.5 bakes the texels whose centre a face covers, u_conservative = 0); where
+// Blender 4.5-5.2 bake the texels whose centre a face covers, u_conservative = 0); where
 // several do, the one owning the centre wins (uv_triangle.glsl's ownership rule), then
 // the nearest.
 //
@@ -27,7 +27,7 @@
 uniform vec2 u_tile_origin;
 uniform float u_margin;    // texels
 uniform int u_adjacent;    // 1: adjacent-faces margin, 0: extend
-uniform int u_conservative; // 1: every texel whose square meets a face (Blender 5), 0: texel centres (Blender 4)
+uniform int u_conservative; // 1: every texel whose square meets a face (Blender 5.3), 0: texel centres (4.5-5.2)
 
 flat in uint v_triangle;
 out vec4 out_locator;      // x triangle (uint bits), y, z weights of corners 1 and 2 (margin texels), w 1 inside / 2 margin
@@ -57,7 +57,7 @@ void main() {
         return;
     }
     // Blender's adjacent-faces margin reaches one texel farther than its extend margin (measured).
-    // Blender 4 grows its margin from texel centres: half a texel less.
+    // Blender before 5.3 grows its margin from texel centres: half a texel less.
     float grow = u_margin + float(u_adjacent) - (u_conservative == 1 ? 0.0 : 0.5);
     if (!square_overlaps(v, area, p - SQUARE_HALF - grow + SQUARE_SHIFT, p + SQUARE_HALF + grow + SQUARE_SHIFT)) discard;
     uint tri = v_triangle;

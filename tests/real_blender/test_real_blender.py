@@ -102,6 +102,27 @@ def test_scripting_api_from_python_expr_without_ui(shot):
             "ViewLayer.AO_GTAO.V", "ViewLayer.Depth.Z"]
 
 
+def test_uv_bake_matches_cycles_bake_in_the_same_blender():
+    # The extension's bake beside Cycles' AO bake in this binary (bake_check.py): the
+    # same texels (this version's raster rules) and the same AO within the noise of two
+    # 64-sample estimates, whose standard error is at most sqrt(p (1 - p) / 64) each.
+    out = WORK / "bake"
+    shutil.rmtree(out, ignore_errors=True)
+    out.mkdir(parents=True)
+    run = blender("--python", seen(Path(__file__).with_name("bake_check.py")), "--", ADDON, seen(out / "bake.npz"))
+    assert "GI Layers: bake check written" in run.stdout
+    data = np.load(out / "bake.npz")
+    kind, mask, ours, theirs = data["kind"], data["mask"], data["ours"], data["theirs"]
+    assert np.count_nonzero((kind > 0) != mask) <= max(2, 0.002 * mask.sum())
+    both = (kind == 1) & mask
+    assert both.sum() > 1000
+    np.testing.assert_array_equal(data["image"][..., 0], ours)  # the image datablock holds the bake
+    p = np.clip(0.5 * (ours + theirs)[both], 0.02, 0.98)
+    z = (ours - theirs)[both] / np.sqrt(2 * p * (1 - p) / 64)
+    assert abs(z.mean()) < 4.5 / np.sqrt(z.size) + 0.05
+    assert np.mean(np.abs(z) > 4.5) < 0.005
+
+
 def test_gui_panel_and_compositor_node(shot):
     if not XVFB:
         pytest.skip("xvfb-run is not installed where Blender runs (apt-get install xvfb)")
