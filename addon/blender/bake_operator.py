@@ -17,7 +17,7 @@ import bpy
 
 from ..core import bake as core_bake
 from ..core.errors import GILayersError
-from . import bake
+from . import bake, classes
 
 
 class GILayersBakeSettings(bpy.types.PropertyGroup):
@@ -195,15 +195,11 @@ CLASSES = (GILayersBakeSettings, GI_LAYERS_OT_bake_ao)
 
 
 def register() -> None:
-    for cls in CLASSES:
-        if not getattr(cls, "is_registered", False):
-            bpy.utils.register_class(cls)
+    classes.register(CLASSES)
     bpy.types.Scene.gi_layers_bake = bpy.props.PointerProperty(type=GILayersBakeSettings)
 
 
 def unregister() -> None:
     if hasattr(bpy.types.Scene, "gi_layers_bake"):
         del bpy.types.Scene.gi_layers_bake
-    for cls in reversed(CLASSES):
-        if getattr(cls, "is_registered", False):
-            bpy.utils.unregister_class(cls)
+    classes.unregister(CLASSES)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import bpy
 
 from ..core.errors import GILayersError
-from . import api, render_integration
+from . import api, classes, render_integration
 
 
 def _view_layer(context, name: str):
@@ -190,11 +190,8 @@ CLASSES = (GI_LAYERS_OT_render, GI_LAYERS_OT_add_compositor_node, GI_LAYERS_OT_m
 
 
 def register() -> None:
-    for cls in CLASSES:
-        bpy.utils.register_class(cls)
+    classes.register(CLASSES)
 
 
 def unregister() -> None:
-    for cls in reversed(CLASSES):
-        if cls.is_registered:
-            bpy.utils.unregister_class(cls)
+    classes.unregister(CLASSES)

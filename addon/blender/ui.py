@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import properties
+from . import classes, properties
 
 
 def draw_settings(layout, settings, scene) -> None:
@@ -100,11 +100,8 @@ PANELS = (VIEWLAYER_PT_gi_layers, VIEWLAYER_PT_gi_layers_bake)
 
 
 def register() -> None:
-    for panel in PANELS:
-        bpy.utils.register_class(panel)
+    classes.register(PANELS)
 
 
 def unregister() -> None:
-    for panel in reversed(PANELS):
-        if panel.is_registered:
-            bpy.utils.unregister_class(panel)
+    classes.unregister(PANELS)
