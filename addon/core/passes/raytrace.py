@@ -61,6 +61,10 @@ def reach_of_ao(frame: Frame, visible: Box) -> Box:
     return visible[0] - r, visible[1] + r
 
 
+# Every ray pass's seed: its samples are scrambled per pixel and seed (common/sampling.glsl).
+RAY_SEED = Param(0, 0, 2**31 - 1, "decorrelates renders: the same seed gives the same noise")
+
+
 class GridPass(Pass):
     name = "grid"
     needs = ("gbuffer",)
@@ -116,7 +120,7 @@ class AORTPass(Pass):
     parameters = {
         "samples": Param(16, 1, 65536, "rays per pixel"),
         "batch": Param(8, 1, 256, "rays per pixel per draw (long draws can trip GPU watchdogs)"),
-        "seed": Param(0, 0, 2**31 - 1, "decorrelates renders: the same seed gives the same noise"),
+        "seed": RAY_SEED,
         "blur_radius": Param(0, 0, 32, "bilateral blur taps each side (0: none, the unbiased estimate)"),
         "blur_tolerance": SHARED_PARAMETERS["blur_tolerance"],
     }

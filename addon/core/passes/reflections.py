@@ -40,7 +40,7 @@ from ..raytrace.progressive import accumulate
 from ..scene import DEFAULT_ALBEDO
 from .ao_common import camera_uniforms
 from .gbuffer import place_in_output
-from .raytrace import RAY_REACH
+from .raytrace import RAY_REACH, RAY_SEED
 
 REFLECTION_SPEC = LayerSpec(
     "reflection_rt", "ReflectionRT", ("R", "G", "B"),
@@ -75,7 +75,7 @@ class ReflectionRTPass(Pass):
         "samples": Param(16, 1, 65536, "paths per pixel (each with one sample of every light)"),
         "max_depth": Param(8, 1, 64, "specular interfaces followed (the mirror, glass surfaces) before a path is cut"),
         "batch": Param(4, 1, 256, "samples per pixel per draw (long draws can trip GPU watchdogs)"),
-        "seed": Param(0, 0, 2**31 - 1, "decorrelates renders: the same seed gives the same noise"),
+        "seed": RAY_SEED,
     }
     presets = {
         "low": {"samples": 4, "max_depth": 4},

@@ -33,7 +33,7 @@ from ..raytrace import lights as light_gpu
 from ..raytrace.ao import SURFACE_TEXTURES
 from ..raytrace.progressive import accumulate
 from .gbuffer import place_in_output
-from .raytrace import RAY_REACH
+from .raytrace import RAY_REACH, RAY_SEED
 
 SHADOW_SPEC = LayerSpec(
     "shadow_rt", "SHADOW_RT", ("V",),
@@ -57,7 +57,7 @@ class ShadowRTPass(Pass):
     parameters = {
         "samples": Param(16, 1, 65536, "points sampled on each light per pixel (shadow rays per light)"),
         "batch": Param(8, 1, 256, "samples per pixel per draw (long draws can trip GPU watchdogs)"),
-        "seed": Param(0, 0, 2**31 - 1, "decorrelates renders: the same seed gives the same noise"),
+        "seed": RAY_SEED,
     }
     presets = {
         "low": {"samples": 4},
