@@ -21,8 +21,7 @@ FRAGMENT = """#version 410 core
 out vec2 out_point;
 void main() {{
     ivec2 texel = ivec2(gl_FragCoord.xy);
-    uint seed = pcg3d(uvec3(uint(texel.y), 7u, 11u)).x;
-    out_point = sobol_owen_2d(uint(texel.x), seed);
+    out_point = sobol_owen_2d(uint(texel.x), pcg3d(uvec3(uint(texel.y), 7u, 11u)));
 }}
 """
 

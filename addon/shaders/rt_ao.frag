@@ -48,10 +48,10 @@ void main() {
     float sum = texelFetch(u_previous, texel, 0).r;
     Surface s = surface_at(texel);
     if (!s.valid) { out_unoccluded = 0.0; return; }
-    uint pixel_seed = pcg3d(uvec3(uvec2(texel), u_seed)).x;
+    uvec3 scramble = pcg3d(uvec3(uvec2(texel), u_seed));
     mat3 frame = basis(s.n);
     for (int i = 0; i < u_samples; i++) {
-        vec2 u = sobol_owen_2d(uint(u_first_sample + i), pixel_seed);
+        vec2 u = sobol_owen_2d(uint(u_first_sample + i), scramble);
         vec2 disk = concentric_disk(u);
         vec3 l = frame * vec3(disk, sqrt(max(0.0, 1.0 - dot(disk, disk))));
         vec3 o = ray_origin(s, l);

@@ -31,9 +31,9 @@ void main() {
     for (int l = 0; l < u_light_count; l++) {
         Light light = light_at(l);
         if (!light.cast_shadow) continue;
-        uint pixel_seed = pcg3d(uvec3(uvec2(texel), u_seed ^ (uint(l) * 0x9E3779B9u))).x;
+        uvec3 scramble = pcg3d(uvec3(uvec2(texel), u_seed ^ (uint(l) * 0x9E3779B9u)));
         for (int i = 0; i < u_samples; i++) {
-            vec2 u = sobol_owen_2d(uint(u_first_sample + i), pixel_seed);
+            vec2 u = sobol_owen_2d(uint(u_first_sample + i), scramble);
             vec3 wi; float dist; vec3 e;
             if (!sample_light(light, s.p, s.n, u, wi, dist, e)) continue;
             float y = luminance(e);

@@ -62,12 +62,13 @@ uint sobol_second_dimension(uint i) {
     return y;
 }
 
-// Point `index` of the scrambled 2D set named by `seed` (a hash of pixel and use), in [0, 1)^2.
-vec2 sobol_owen_2d(uint index, uint seed) {
-    uvec3 seeds = pcg3d(uvec3(seed, seed ^ 0x68bc21ebu, seed ^ 0x02e5be93u));
-    uint i = nested_uniform_scramble(index, seeds.x);
-    uint x = nested_uniform_scramble(bitfieldReverse(i), seeds.y);
-    uint y = nested_uniform_scramble(sobol_second_dimension(i), seeds.z);
+// Point `index` of the scrambled 2D set named by `scramble`, in [0, 1)^2. `scramble`
+// holds three independent random words (a pcg3d hash of pixel and use, computed once
+// per set, not per point): for the index, the first and the second coordinate.
+vec2 sobol_owen_2d(uint index, uvec3 scramble) {
+    uint i = nested_uniform_scramble(index, scramble.x);
+    uint x = nested_uniform_scramble(bitfieldReverse(i), scramble.y);
+    uint y = nested_uniform_scramble(sobol_second_dimension(i), scramble.z);
     // The top 24 bits: a float in [0, 1) with nothing rounded up to 1.
     return vec2(uvec2(x, y) >> 8u) * (1.0 / 16777216.0);
 }
