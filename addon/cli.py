@@ -3,8 +3,9 @@
 The same code runs with Blender as a Python module (``scripts/gilayers``) and inside a
 Blender binary (``blender -b FILE.blend -P scripts/gilayers.py -- render ...``, where the
 open file is the scene unless ``--blend``/``--demo`` is given). Every argument is
-checked before any scene is loaded or anything rendered, and nothing is written
-unless the whole render succeeded.
+checked, and an OpenGL context made for the commands that need one, before any scene
+is loaded or anything rendered; a refusal is one line ``gilayers: error: ...`` and exit
+status 2. Nothing is written unless the whole render succeeded.
 """
 
 from __future__ import annotations
@@ -14,11 +15,24 @@ import sys
 import time
 from pathlib import Path
 
-from .core import exr
+from .core import exr, gl
 from .core.errors import GILayersError
 from .core.params import PRESET_NAMES, describe_settings, validate
 
 EXIT_USER_ERROR = 2
+
+
+def _error_line(message: str) -> str:
+    """``message`` as the one line a refusal prints."""
+    return "gilayers: error: " + " ".join(line.strip() for line in str(message).splitlines() if line.strip())
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, refusing bad arguments with one line instead of the usage
+    block (``--help`` shows that). Subcommand parsers are made of the same class."""
+
+    def error(self, message: str):
+        self.exit(EXIT_USER_ERROR, _error_line(message) + "\n")
 
 
 def _resolution(text: str) -> tuple[int, int]:
@@ -77,7 +91,7 @@ def _bench_options(p: argparse.ArgumentParser) -> None:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="gilayers", description="AO/GI layers of a Blender scene, and Cycles references.")
+    p = _Parser(prog="gilayers", description="AO/GI layers of a Blender scene, and Cycles references.")
     sub = p.add_subparsers(dest="command", required=True)
     render = sub.add_parser("render", help="render GI Layers' layers into a multilayer EXR")
     _scene_options(render)
@@ -162,6 +176,7 @@ def cmd_bake(args) -> int:
         outs.append(out)
         reports.append(exr.check_output_path(report, (".json",)))
     args.resolution = None
+    gl.probe()
     _load_scene(args)
     import bpy
 
@@ -172,6 +187,7 @@ def cmd_bake(args) -> int:
             result = bake.bake_vertices(group[0], args.samples, args.distance, domain=args.domain,
                                         attribute=args.attribute, seed=args.seed)
             with exr.atomic_paths(out, report_path) as (blend_tmp, report_tmp):
+                blend_tmp.unlink()  # Blender keeps a file it saves over as FILE.blend1: save into a free name
                 bpy.ops.wm.save_as_mainfile(filepath=str(blend_tmp), copy=True, check_existing=False)
                 exr.write_json(report_tmp, {**result.report, "out": str(out)})
         else:
@@ -239,6 +255,7 @@ def cmd_render(args) -> int:
     validate(settings, GRAPH.passes)  # so do unknown settings and bad values
     out, report_path, preview = _output_paths(args, not args.no_preview)
     inputs = {"color": exr.read_image(args.color)} if args.color else {}
+    gl.probe()
     scene, view_layer = _load_scene(args)
 
     from .blender.extract import extract
@@ -251,12 +268,12 @@ def cmd_render(args) -> int:
     report = {**result.report, "extraction_seconds": extraction, "frame": scene.frame_current, "exr": str(out)}
     if "color" in report.get("inputs", {}):
         report["inputs"]["color"]["file"] = str(args.color)
-    paths = [out, report_path] + ([preview] if preview else [])
+    paths = [out, *([preview] if preview else []), report_path]  # the report last: it commits the set
     with exr.atomic_paths(*paths) as temporaries:
         exr.write_multilayer(temporaries[0], channels, {"scene": scene.name, "frame": scene.frame_current})
-        exr.write_json(temporaries[1], report)
         if preview:
-            write_png(temporaries[2], contact_sheet(result.layers))
+            write_png(temporaries[1], contact_sheet(result.layers))
+        exr.write_json(temporaries[-1], report)
     print(f"wrote {out} ({', '.join(result.layers)}) in {report['total_seconds'] + extraction:.3f} s")
     return 0
 
@@ -281,7 +298,10 @@ def cmd_reference(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
+    try:
+        args = parser().parse_args(argv)
+    except SystemExit as exc:  # a refused argument (one line printed), or --help
+        return exc.code if isinstance(exc.code, int) else 0
     try:
         if args.command == "layers":
             from .core.render import available_layers
@@ -310,10 +330,11 @@ def main(argv: list[str] | None = None) -> int:
                 from .core.bench_report import tables_from
 
                 return tables_from(args.tables_from, args.publish)
+            gl.probe()
             from .blender import bench
 
             return bench.main(args)
         return cmd_reference(args)
     except GILayersError as exc:
-        print(f"gilayers: error: {exc}", file=sys.stderr)
+        print(_error_line(str(exc)), file=sys.stderr)
         return EXIT_USER_ERROR

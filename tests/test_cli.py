@@ -3,8 +3,10 @@
 import json
 import math
 import os
+import re
 import subprocess
 import sys
+from pathlib import Path
 
 import bpy
 import numpy as np
@@ -12,10 +14,12 @@ import pytest
 
 from addon import cli
 from addon.blender import scenes
-from addon.core import exr
+from addon.core import exr, gl
+from addon.core.errors import GLContextError
 from addon.core.passes import GRAPH
 
-ENTRY = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "scripts", "gilayers.py")
+ROOT = Path(__file__).resolve().parent.parent
+ENTRY = str(ROOT / "scripts" / "gilayers.py")
 
 
 def gilayers(*args):
@@ -163,3 +167,123 @@ def test_nothing_is_written_to_the_home_directory(tmp_path):
                           "--out", tmp_path / "x.exr"], capture_output=True, text=True, env=env, timeout=300)
     assert run.returncode == 0, run.stderr
     assert list(home.rglob("*")) == []
+
+
+def _main(argv):
+    """``cli.main``'s exit status, whether it returns it or raises SystemExit."""
+    try:
+        return cli.main([str(a) for a in argv])
+    except SystemExit as exc:
+        return exc.code
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["render", "--demo", "persp", "--out", "x.exr", "--no-such-option"], "unrecognized arguments: --no-such-option"),
+        (["render", "--demo", "persp"], "the following arguments are required: --out"),
+        (["render", "--demo", "persp", "--out", "x.exr", "--preset", "extreme"], "invalid choice: 'extreme'"),
+        (["render", "--demo", "persp", "--out", "x.exr", "--frame", "ten"], "invalid int value: 'ten'"),
+        (["render", "--demo", "persp", "--out", "x.exr", "--resolution", "wide"], "expected WIDTHxHEIGHT"),
+        (["render", "--demo", "persp", "--blend", "a.blend", "--out", "x.exr"], "not allowed with argument"),
+        (["bake", "--demo", "persp", "--object", "Cube", "--out", "x.png"], "one of the arguments --size --target"),
+        (["bake", "--demo", "persp", "--object", "Cube", "--size", "0", "--out", "x.png"], "must be positive"),
+        (["draw", "--out", "x.exr"], "invalid choice: 'draw'"),
+        ([], "the following arguments are required: command"),
+    ],
+    ids=["unknown-option", "missing-required", "bad-choice", "bad-type", "bad-value", "exclusive",
+         "missing-group", "non-positive", "unknown-subcommand", "no-subcommand"],
+)
+def test_an_argument_error_is_one_line_and_status_2(tmp_path, capsys, monkeypatch, argv, message):
+    monkeypatch.chdir(tmp_path)
+    assert _main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    lines = captured.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("gilayers: error: ") and message in lines[0], captured.err
+    assert os.listdir(tmp_path) == []
+
+
+def test_an_argument_error_from_the_command_line_is_one_line_and_status_2(tmp_path):
+    run = subprocess.run([sys.executable, ENTRY, "render", "--demo", "persp", "--out", "x.exr", "--sett", "a=1"],
+                         capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert run.returncode == 2 and run.stdout == ""
+    assert run.stderr.splitlines() == ["gilayers: error: unrecognized arguments: --sett a=1"], run.stderr
+    assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["render", "--help"], ["bake", "--help"]])
+def test_help_still_shows_the_usage(capsys, argv):
+    assert _main(argv) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: gilayers") and "-h, --help" in out and len(out.splitlines()) > 3
+
+
+def _not_a_blend(folder):
+    """A file named .blend that Blender cannot open: loading it gives its own error."""
+    path = folder / "broken.blend"
+    path.write_text("not a .blend file\n")
+    return path
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        lambda blend, out: ["render", "--blend", blend, "--out", out / "x.exr"],
+        lambda blend, out: ["bake", "--blend", blend, "--object", "Cube", "--size", 8, "--out", out / "x.png"],
+        lambda blend, out: ["bench", "--scenes", "", "--blend", blend, "--out-dir", out / "bench"],
+    ],
+    ids=["render", "bake", "bench"],
+)
+def test_no_gl_context_is_refused_before_the_scene_is_loaded(tmp_path, command):
+    # Loading the file first would fail on the file ("cannot open"); the GL check must
+    # come first, so a machine without GL is told so before any slow scene load.
+    inputs, outputs = tmp_path / "in", tmp_path / "out"
+    inputs.mkdir()
+    outputs.mkdir()
+    env = {**os.environ, "GILAYERS_GL_BACKEND": "no-such-backend"}
+    run = subprocess.run([sys.executable, ENTRY, *map(str, command(_not_a_blend(inputs), outputs))],
+                         capture_output=True, text=True, env=env, timeout=300)
+    assert run.returncode == 2, run.stderr
+    lines = run.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("gilayers: error: no OpenGL 4.1+ context"), run.stderr
+    assert os.listdir(outputs) == []
+
+
+def test_without_moderngl_the_message_says_what_installs_it(monkeypatch):
+    monkeypatch.setattr(gl, "_context", None)  # the test process' context comes back afterwards
+    monkeypatch.setitem(sys.modules, "moderngl", None)  # import moderngl raises ImportError
+    with pytest.raises(GLContextError) as refused:
+        gl.context()
+    message = str(refused.value)
+    assert "install the GI Layers extension" in message
+    assert f"{sys.executable} -m pip install moderngl" in message
+    named = re.findall(r"(?:scripts|requirements)/[\w.-]*", message)
+    assert named and all((ROOT / path).exists() for path in named), named
+
+
+def test_a_render_failing_as_it_commits_leaves_the_previous_files(tmp_path, monkeypatch):
+    out = tmp_path / "r.exr"
+    common = ["render", "--demo", "persp", "--resolution", "24x16", "--out", out]
+    assert _main(common + ["--layers", "depth"]) == 0
+    before = {name: (tmp_path / name).read_bytes() for name in ("r.exr", "r.json", "r.png")}
+    real_replace = os.replace
+
+    def replace(src, dst):
+        if Path(dst) == tmp_path / "r.json" and ".partial-" in str(src):  # the new report's rename fails
+            raise OSError(28, "No space left on device (injected)")
+        real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", replace)
+    with pytest.raises(OSError, match="injected"):
+        cli.main([str(a) for a in common + ["--layers", "depth,normal"]])
+    monkeypatch.setattr(os, "replace", real_replace)
+    assert sorted(os.listdir(tmp_path)) == sorted(before)
+    assert {name: (tmp_path / name).read_bytes() for name in before} == before
+
+
+def test_a_vertex_bake_writes_its_blend_and_report_and_nothing_else(tmp_path):
+    run = gilayers("bake", "--demo", "persp", "--object", "Cube", "--target", "vertex", "--samples", 2,
+                   "--out", tmp_path / "baked.blend")
+    assert run.returncode == 0, run.stderr
+    assert sorted(os.listdir(tmp_path)) == ["baked.blend", "baked.json"]

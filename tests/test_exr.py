@@ -1,12 +1,17 @@
 """Multilayer EXR: Blender's channel names, round trips, and no half-written files."""
 
 import os
+import re
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from addon.core import exr
-from addon.core.errors import OutputError
+from addon.core.errors import GILayersError, OutputError
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_round_trip_keeps_names_and_values(tmp_path):
@@ -82,3 +87,106 @@ def test_a_file_in_place_of_the_folder_is_refused(tmp_path):
     (tmp_path / "file").write_text("")
     with pytest.raises(OutputError, match="does not exist"):
         exr.check_output_path(tmp_path / "file" / "x.exr")
+
+
+# A set as render writes it (EXR, report, preview) and as bench caches rows (report
+# first, image): either way the report is the file that commits the set.
+SETS = [("f.exr", "f.json", "f.png"), ("row.json", "row.exr")]
+
+
+def _visible(folder):
+    """The folder's files that are not hidden, by name: their text."""
+    return {p.name: p.read_text() for p in folder.iterdir() if not p.name.startswith(".")}
+
+
+def _assert_no_report_beside_other_files(folder, names):
+    """Wherever a report stands, every file of its set stands beside it, written with it."""
+    files = _visible(folder)
+    report = next(n for n in names if n.endswith(".json"))
+    if report in files:
+        generation = files[report].split()[0]
+        assert {n: files.get(n) for n in names} == {n: f"{generation} {n}" for n in names}, files
+
+
+def _write_set(folder, names, generation):
+    for name in names:
+        (folder / name).write_text(f"{generation} {name}")
+
+
+def _commit(folder, names, monkeypatch, failing_calls):
+    """Write the new set through ``atomic_paths`` with the ``os.replace`` calls numbered
+    in ``failing_calls`` (from 0) raising as a full disk would; check after every call
+    that no report stands beside files not its own. Returns (raised, calls made)."""
+    real_replace = os.replace
+    calls = []
+
+    def replace(src, dst):
+        calls.append((src, dst))
+        if len(calls) - 1 in failing_calls:
+            raise OSError(28, "No space left on device (injected)")
+        real_replace(src, dst)
+        _assert_no_report_beside_other_files(folder, names)
+
+    monkeypatch.setattr(os, "replace", replace)
+    try:
+        with exr.atomic_paths(*(folder / n for n in names)) as temporaries:
+            for tmp, name in zip(temporaries, names):
+                tmp.write_text(f"new {name}")
+    except OSError:
+        return True, len(calls)
+    finally:
+        monkeypatch.setattr(os, "replace", real_replace)
+    return False, len(calls)
+
+
+@pytest.mark.parametrize("names", SETS)
+@pytest.mark.parametrize("with_previous_set", [True, False], ids=["over-previous-set", "into-empty-folder"])
+def test_a_commit_failing_at_any_rename_leaves_one_whole_set_and_no_temporary(tmp_path, monkeypatch, names,
+                                                                             with_previous_set):
+    failed_at = 0
+    while True:
+        folder = tmp_path / str(failed_at)
+        folder.mkdir()
+        if with_previous_set:
+            _write_set(folder, names, "old")
+        raised, calls = _commit(folder, names, monkeypatch, {failed_at})
+        if not raised:
+            break
+        expected = {n: f"old {n}" for n in names} if with_previous_set else {}
+        assert _visible(folder) == expected, f"rename {failed_at} of {calls} failed"
+        assert sorted(os.listdir(folder)) == sorted(expected), "temporaries left behind"
+        failed_at += 1
+    assert failed_at >= len(names)  # every file's rename into place was made to fail once
+    assert sorted(os.listdir(folder)) == sorted(names)
+    assert _visible(folder) == {n: f"new {n}" for n in names}
+
+
+@pytest.mark.parametrize("names", SETS)
+def test_a_roll_back_that_fails_too_never_puts_a_report_beside_files_not_its_own(tmp_path, monkeypatch, names):
+    # Two renames fail: one during the commit, one while the previous set is put back.
+    # Whatever is left, no report stands beside another run's files, and the previous
+    # report is kept (visible, or hidden beside the files) rather than lost.
+    cases = 0
+    for first in range(2 * len(names)):
+        for second in range(first + 1, 4 * len(names)):
+            folder = tmp_path / f"{first}-{second}"
+            folder.mkdir()
+            _write_set(folder, names, "old")
+            raised, _ = _commit(folder, names, monkeypatch, {first, second})
+            _assert_no_report_beside_other_files(folder, names)
+            report = next(n for n in names if n.endswith(".json"))
+            texts = [p.read_text() for p in folder.iterdir()]
+            assert f"new {report}" in texts if not raised else f"old {report}" in texts
+            cases += raised
+    assert cases > 0
+
+
+def test_without_openimageio_the_message_says_what_installs_it(monkeypatch):
+    monkeypatch.setitem(sys.modules, "OpenImageIO", None)  # import OpenImageIO raises ImportError
+    monkeypatch.delitem(sys.modules, "bpy", raising=False)  # not inside Blender: no bundled copy to find
+    with pytest.raises(GILayersError) as refused:
+        exr._openimageio()
+    message = str(refused.value)
+    assert f"{sys.executable} -m pip install OpenImageIO" in message
+    named = re.findall(r"(?:scripts|requirements)/[\w.-]*", message)
+    assert named and all((ROOT / path).exists() for path in named), named

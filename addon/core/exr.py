@@ -3,8 +3,9 @@
 Channel names follow Blender's multilayer convention ``ViewLayer.Pass.Channel``, so an
 Image node in the compositor shows one socket per pass. Callers write into
 temporary paths from ``atomic_paths`` which are renamed into place only when every
-file of the set is complete: a failed or interrupted write leaves the previous files
-(or none), never half of one.
+file of the set is complete, the set's JSON report last: a report stands only beside
+the files written with it, and a failed or interrupted write leaves the previous set
+(or none), never a mix of two.
 """
 
 from __future__ import annotations
@@ -44,7 +45,10 @@ def _openimageio():
                 sys.path.append(str(site))
                 import OpenImageIO
                 return OpenImageIO
-    raise GILayersError("OpenImageIO is not importable; run scripts/setup (pip package 'OpenImageIO')")
+    raise GILayersError(
+        "OpenImageIO is not importable: install the pip package OpenImageIO into the Python that runs "
+        f"GI Layers ({sys.executable} -m pip install OpenImageIO; scripts/gilayers installs the version "
+        "pinned in requirements/), or use a Blender that bundles it, as blender.org's builds do")
 
 
 def _openimageio_or_none():
@@ -80,30 +84,102 @@ def _default_file_mode() -> int:
     return 0o666 & ~umask
 
 
+def _commit_order(paths: list[Path]) -> list[int]:
+    """Indices of ``paths`` in the order they are renamed into place: the data files as
+    given, then the set's report (its last ``.json`` file; with none, the last path)."""
+    reports = [i for i, path in enumerate(paths) if path.suffix.lower() == ".json"]
+    last = reports[-1] if reports else len(paths) - 1
+    return [i for i in range(len(paths)) if i != last] + [last]
+
+
+def _sibling(path: Path, kind: str) -> Path:
+    """A new, empty file with a unique hidden name beside ``path``, ending in its suffix
+    (OpenImageIO picks the format from it)."""
+    fd, name = tempfile.mkstemp(prefix=f".{path.stem}.{kind}-", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    return Path(name)
+
+
 @contextlib.contextmanager
 def atomic_paths(*paths: str | os.PathLike):
-    """Yield temporary paths beside ``paths``; rename them all into place on success.
+    """Yield temporary paths beside ``paths``, one each; move them all into place on success.
 
-    Files that belong together (an EXR, its report, its preview) appear together or
-    not at all: any exception while writing removes every temporary file.
+    Files that belong together (an EXR, its preview, its JSON report) appear together
+    or not at all. The set's report, its last ``.json`` path (the last path where there
+    is none), is the committing file: it is renamed into place last, after every other
+    file of the set, so wherever a report stands, the files beside it are the ones
+    written with it, at every instant. Readers decide that a set exists by its report.
+
+    Committing goes in three steps. A previous set at ``paths`` is first moved aside
+    to hidden names, its report first (from then on the destination holds no set);
+    the new files are renamed into place, the report last; the previous files are
+    removed. If anything fails, while writing or at any of these renames, the new
+    files already in place are removed and the previous set is renamed back, report
+    last, and the exception goes on: the destination holds the previous set (or, if
+    there was none, nothing) and no temporary file. Hidden ``.NAME.partial-*`` /
+    ``.NAME.previous-*`` files can stay behind only where no Python runs to clean up
+    (SIGKILL, power loss) or where putting the previous set back fails as well (the
+    previous report then stays hidden, with its files, rather than stand beside files
+    of another run); in every case no report stands beside files that are not its own.
+    A folder at one of ``paths`` makes the commit fail.
     """
-    temporaries = []
+    targets = [Path(p) for p in paths]
+    order = _commit_order(targets) if targets else []
+    temporaries: list[Path] = []
+    previous: dict[int, Path] = {}  # index -> the hidden name the previous file waits under
+    installed: list[int] = []
     try:
-        for path in map(Path, paths):
-            # The real suffix stays last: OpenImageIO picks the format from it.
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.partial-", suffix=path.suffix, dir=path.parent)
-            os.close(fd)
-            temporaries.append(Path(tmp))
+        for path in targets:
+            temporaries.append(_sibling(path, "partial"))
         yield temporaries
         mode = _default_file_mode()
-        for tmp, path in zip(temporaries, paths):
-            os.chmod(tmp, mode)  # mkstemp makes 0600 files; results get the usual mode
-            os.replace(tmp, path)
-    except BaseException:
         for tmp in temporaries:
-            with contextlib.suppress(FileNotFoundError):
+            os.chmod(tmp, mode)  # mkstemp makes 0600 files; results get the usual mode
+        for i in order[-1:] + order[:-1]:  # the previous report goes first: no set stands from here
+            if os.path.lexists(targets[i]):
+                aside = _sibling(targets[i], "previous")
+                try:
+                    os.replace(targets[i], aside)
+                except BaseException:
+                    os.unlink(aside)
+                    raise
+                previous[i] = aside
+        for i in order:
+            installed.append(i)  # before the rename: its target is free (moved aside) until then
+            os.replace(temporaries[i], targets[i])
+    except BaseException:
+        _roll_back(targets, order, installed, previous)
+        for tmp in temporaries:
+            with contextlib.suppress(OSError):
                 os.unlink(tmp)
         raise
+    # The new set stands; a previous file that cannot be removed stays hidden beside it.
+    for aside in previous.values():
+        with contextlib.suppress(OSError):
+            os.unlink(aside)
+
+
+def _roll_back(targets: list[Path], order: list[int], installed: list[int], previous: dict[int, Path]) -> None:
+    """Undo a commit that failed part way: remove the new files already in place, then
+    put the previous set back, its report last. Where a step of that fails too, the
+    previous report stays hidden rather than stand beside files that are not its own."""
+    whole = True
+    for i in installed:
+        try:
+            os.unlink(targets[i])
+        except FileNotFoundError:
+            pass
+        except OSError:
+            whole = False
+    for i in order:
+        if i not in previous:
+            continue
+        if i == order[-1] and not whole:
+            break
+        try:
+            os.replace(previous[i], targets[i])
+        except OSError:
+            whole = False
 
 
 @contextlib.contextmanager

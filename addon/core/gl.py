@@ -53,7 +53,11 @@ def context():
         try:
             import moderngl
         except ImportError as exc:  # the extension ships moderngl as a wheel
-            raise GLContextError(f"moderngl is not installed ({exc}); run scripts/setup") from exc
+            raise GLContextError(
+                f"moderngl is not importable ({exc}): inside Blender, install the GI Layers extension, "
+                "which bundles it (scripts/build-extension builds the zip); in another Python, install it "
+                f"there ({sys.executable} -m pip install moderngl; scripts/gilayers installs the version "
+                "pinned in requirements/)") from exc
         failures = []
         for backend in _backends():
             kwargs = {"require": REQUIRED_GL}
@@ -75,6 +79,13 @@ def context():
             + "; ".join(failures)
             + f"). On Debian/Ubuntu install Mesa's EGL driver: apt-get install {MESA_PACKAGES}"
         )
+
+
+def probe() -> None:
+    """Make the process' context now, or fail with ``GLContextError`` saying why: run
+    before any slow work (loading a scene), so that a machine without a usable OpenGL
+    4.1+ context is refused at once. The context made is the one later work uses."""
+    context()
 
 
 _release_hooks: list = []
