@@ -127,6 +127,8 @@ def _positive(kind):
 
 
 def _bake_parser(sub) -> None:
+    from .core.bake import SHARED_TEXELS_LIMIT
+
     bake = sub.add_parser("bake", help="bake ray-traced AO of objects into an image (UV) or a colour attribute")
     source = bake.add_mutually_exclusive_group(required=True)
     source.add_argument("--blend", type=Path, help=".blend file holding the objects")
@@ -150,7 +152,10 @@ def _bake_parser(sub) -> None:
     bake.add_argument("--domain", choices=("POINT", "CORNER"), default="POINT", help="vertex bakes: per vertex or per face corner")
     bake.add_argument("--attribute", default="AO", help="vertex bakes: colour attribute name (default AO)")
     bake.add_argument("--seed", type=int, default=0, help="noise seed")
-    bake.add_argument("--allow-overlap", action="store_true", help="bake overlapping UVs anyway (the first face wins)")
+    bake.add_argument("--allow-overlap", action="store_true",
+                      help=f"bake stacked or mirrored UV layouts too (over {100 * SHARED_TEXELS_LIMIT:g}%% of the texels "
+                           "covered by two faces; fewer are always baked, with a warning): each such texel from the "
+                           "last face covering it")
     bake.add_argument("--report", type=Path, help="JSON report (default: beside --out, .json)")
 
 
@@ -197,6 +202,8 @@ def cmd_bake(args) -> int:
             with exr.atomic_paths(out, report_path) as (image_tmp, report_tmp):
                 core_bake.write_image(image_tmp, result.rgba(), args.bits)
                 exr.write_json(report_tmp, {**result.report, "out": str(out), "image": image.name})
+        for line in result.report.get("warnings", ()):
+            print(f"gilayers: warning: {line} (listed in {report_path})", file=sys.stderr)
         print(f"wrote {out} (AO of {', '.join(group)}) in {result.report['total_seconds']:.2f} s")
     return 0
 

@@ -418,3 +418,228 @@ def test_cli_bakes_images_and_vertices(tmp_path):
     bad = gilayers("bake", "--blend", blend, "--object", "Cube", "--size", 32, "--out", tmp_path / "x.png", "--bits", 32)
     assert bad.returncode == 2 and "8 or 16" in bad.stderr
     assert not (tmp_path / "x.png").exists()
+
+
+# -- shared texels: UV islands touching within a texel, stacked layouts -------------------------------
+
+
+def test_a_few_shared_texels_bake_from_the_last_object_and_more_than_the_limit_are_refused(monkeypatch):
+    # An open floor (AO exactly 1) and a patch under a low ceiling (AO near 0), the
+    # patch's UV square over k x k of the floor island's 32 x 32 texel centres (40^2
+    # image): 3 x 3 = 0.88 % of the texels bakes, with a warning, each shared texel from
+    # the object named last; 4 x 4 = 1.56 % is over the 1 % limit, refused unless allowed.
+    floor, uv = grid_floor(2)
+    patch_at = [[4.0, -1.0, 0.0], [6.0, -1.0, 0.0], [6.0, 1.0, 0.0], [4.0, 1.0, 0.0]]
+    lid = planar_quad("lid", [[3.0, -2.0, 0.05], [3.0, 2.0, 0.05], [7.0, 2.0, 0.05], [7.0, -2.0, 0.05]], (0.0, 0.0, -1.0))
+    patch = planar_quad("patch", patch_at, (0.0, 0.0, 1.0))
+    scene = scene_with([floor, patch, lid], 1.0)
+    floor_mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
+
+    def patch_mesh(k):
+        square = np.array([[10.0, 10.0], [10.0 + k, 10.0], [10.0 + k, 10.0 + k], [10.0, 10.0 + k]]) / 40
+        return core_bake.bake_mesh("patch", patch, np.eye(4), square)
+
+    texels = [(x, y) for y in range(10, 13) for x in range(10, 13)]
+    result = core_bake.bake_uv(scene, [floor_mesh, patch_mesh(3)], (40, 40), 8, 1.0, margin=0)
+    shared = result.report["shared_texels"]
+    assert (shared["count"], shared["covered_texels"], shared["listed"]) == (9, 1024, 9)
+    assert [(x, y) for x, y, _, _ in shared["texels"]] == texels
+    assert {name for _, _, name, _ in shared["texels"]} == {"patch"} and shared["columns"][3] == "triangle"
+    assert len(result.warnings) == 1 and result.warnings[0].startswith("9 of 1,024 baked texels (0.88%)")
+    assert result.report["warnings"] == result.warnings
+    ys, xs = np.array(texels).T[::-1]
+    assert np.all(result.ao[ys, xs] < 0.5)  # the patch's AO under the lid
+    floor_only = (result.kind == 1).copy()
+    floor_only[ys, xs] = False
+    assert np.all(result.ao[floor_only] == 1.0)
+    # Named the other way round, the floor is last: its texels are open again.
+    swapped = core_bake.bake_uv(scene, [patch_mesh(3), floor_mesh], (40, 40), 8, 1.0, margin=0)
+    assert np.all(swapped.ao[ys, xs] == 1.0)
+    assert {name for _, _, name, _ in swapped.report["shared_texels"]["texels"]} == {"floor"}
+    with pytest.raises(BakeError) as refused:
+        core_bake.bake_uv(scene, [floor_mesh, patch_mesh(4)], (40, 40), 8, 1.0, margin=0)
+    message = str(refused.value)
+    assert "\n" not in message
+    for part in ("16 of 1,024 baked texels (1.56%)", "over the 1%", "--allow-overlap", "allow_overlap=True"):
+        assert part in message, message
+    allowed = core_bake.bake_uv(scene, [floor_mesh, patch_mesh(4)], (40, 40), 8, 1.0, margin=0, allow_overlap=True)
+    assert allowed.report["shared_texels"]["count"] == 16 and allowed.warnings[0].startswith("16 of 1,024")
+    # A report lists at most SHARED_TEXELS_LISTED of them (the count stays whole).
+    monkeypatch.setattr(core_bake, "SHARED_TEXELS_LISTED", 5)
+    capped = core_bake.bake_uv(scene, [floor_mesh, patch_mesh(3)], (40, 40), 1, 1.0, margin=0)
+    assert capped.report["shared_texels"]["count"] == 9 and len(capped.report["shared_texels"]["texels"]) == 5
+    assert capped.report["shared_texels"]["listed"] == 5
+
+
+def uv_triangles(name, size):
+    """The object's UV triangles in texel units (T, 3, 2) and the face of each, read from
+    its mesh (Blender's loop triangles), independently of the bake's extraction."""
+    import bpy
+
+    mesh = bpy.data.objects[name].data
+    mesh.calc_loop_triangles()
+    loops = np.empty(len(mesh.loop_triangles) * 3, np.int32)
+    mesh.loop_triangles.foreach_get("loops", loops)
+    faces = np.empty(len(mesh.loop_triangles), np.int32)
+    mesh.loop_triangles.foreach_get("polygon_index", faces)
+    uv = np.empty(len(mesh.loops) * 2, np.float32)
+    mesh.uv_layers.active.data.foreach_get("uv", uv)
+    return uv.reshape(-1, 2).astype(np.float64)[loops.reshape(-1, 3)] * size, faces
+
+
+def centre_owners(triangles, faces, size, rounding=1e-4):
+    """Every (texel, triangle) whose UV triangle holds the texel's centre, in float64:
+    arrays of texel key (y * size + x), face, and whether the centre lies within
+    ``rounding`` texels of one of its edges (where float32 rounding decides)."""
+    lo = np.clip(np.ceil(triangles.min(axis=1) - 0.5), 0, size).astype(np.int64)
+    hi = np.clip(np.floor(triangles.max(axis=1) - 0.5), -1, size - 1).astype(np.int64)
+    n = np.clip(hi - lo + 1, 0, None)
+    count = n[:, 0] * n[:, 1]
+    t = np.repeat(np.arange(triangles.shape[0]), count)
+    k = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+    x, y = lo[t, 0] + k % n[t, 0], lo[t, 1] + k // n[t, 0]
+    p, v = np.stack([x, y], axis=1) + 0.5, triangles[t]
+
+    def cross(a, b):
+        return a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+
+    area = cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    distance = np.stack([np.sign(area) * cross(v[:, (i + 1) % 3] - v[:, i], p - v[:, i])
+                         / np.maximum(np.linalg.norm(v[:, (i + 1) % 3] - v[:, i], axis=1), 1e-300) for i in range(3)], 1)
+    inside = (area != 0) & (distance > rounding).all(axis=1)
+    edge = (area != 0) & (distance >= -rounding).all(axis=1) & ~inside
+    keep = inside | edge
+    return (y * size + x)[keep], faces[t[keep]], edge[keep]
+
+
+def assert_shared_texels_follow_the_rule(shared, name, size):
+    """The report's shared texels are exactly the texel centres two or more of the
+    object's UV triangles hold, and each was baked from the highest-numbered face
+    holding it; centres within rounding of an edge are left out of both checks."""
+    key, face, edge = centre_owners(*uv_triangles(name, size), size)
+    unsure = set(key[edge].tolist())
+    holders = np.bincount(key[~edge], minlength=size * size)
+    last = np.full(size * size, -1)
+    np.maximum.at(last, key[~edge], face[~edge])
+    expected = set(np.flatnonzero(holders >= 2).tolist()) - unsure
+    listed = {y * size + x: f for x, y, obj, f in shared["texels"]}
+    assert shared["listed"] == shared["count"] == len(listed) and shared["columns"][3] == "face"
+    assert {obj for _, _, obj, _ in shared["texels"]} == {name}
+    assert len(expected) > 0.9 * len(listed)
+    assert set(listed) - unsure == expected
+    wrong = [k for k in expected if listed[k] != last[k]]
+    assert not wrong, f"{len(wrong)} shared texels not baked from the last face, e.g. {wrong[:5]}"
+
+
+def test_a_smart_uv_layout_bakes_with_a_warning_and_matches_cycles():
+    # Smart UV Project at its defaults packs islands edge to edge; where two touch within
+    # a texel its centre lies in faces of both (a Smart-UV scan of the Stanford bunny:
+    # 34 of 71,811 texels at 512^2). Those texels bake, each from the last face, as
+    # Cycles' bake does, with a warning; the whole bake, and the shared texels alone,
+    # agree with Cycles' within the noise.
+    from addon.blender import bake, bake_scenes
+
+    size, samples = 512, 16
+    scene, name = bake_scenes.smart_uv()
+    theirs, mask = cycles_cached(bake_scenes.smart_uv, name, size, samples)
+    scene, name = bake_scenes.smart_uv()
+    result, _ = bake.bake_uv([name], (size, size), samples, margin=0, seed=1)
+    shared = result.report["shared_texels"]
+    assert shared["count"] > 20 and shared["share"] <= core_bake.SHARED_TEXELS_LIMIT
+    assert len(result.warnings) == 1 and result.warnings[0].startswith(f"{shared['count']:,} of {shared['covered_texels']:,}")
+    assert_shared_texels_follow_the_rule(shared, name, size)
+    kind = result.kind
+    assert np.count_nonzero((kind > 0) != mask) <= max(2, 0.002 * mask.sum())
+    d, z = compare(result.ao, kind, theirs, mask, samples)
+    assert d.size > 100_000
+    assert abs(z.mean()) < 4.5 / np.sqrt(z.size), f"bias {d.mean():.5f}"
+    assert np.mean(np.abs(z) > 4.5) < 0.005
+    # The shared texels alone: the mean of z^2 stays within 4 standard errors of the 1
+    # the binomial variance bound gives at most (baked from the first face instead,
+    # they gave 1.44 against Cycles here; from the last, 0.39).
+    on_shared = np.zeros_like(kind)
+    for x, y, _, _ in shared["texels"]:
+        on_shared[y, x] = kind[y, x]
+    d, z = compare(result.ao, on_shared, theirs, mask, samples)
+    assert d.size > 0.9 * shared["count"]
+    assert np.mean(z ** 2) < 1 + 4 * np.sqrt(2 / z.size), f"mean z^2 {np.mean(z ** 2):.2f} over {z.size} shared texels"
+
+
+def test_stacked_uvs_are_refused_over_the_limit_and_baked_from_the_last_face_when_allowed():
+    # Half a Suzanne unwrapped, mirrored onto the same UVs: every texel is shared.
+    from addon.blender import bake, bake_scenes
+
+    scene, name = bake_scenes.smart_uv(levels=1, mirrored=True)
+    with pytest.raises(BakeError) as refused:
+        bake.bake_uv([name], (128, 128), 1, margin=0)
+    message = str(refused.value)
+    for part in ("(100.00%)", "over the 1%", "stacked or mirrored", "--allow-overlap", "allow_overlap=True",
+                 "Allow Overlap"):
+        assert part in message, message
+    result, _ = bake.bake_uv([name], (128, 128), 1, margin=0, allow_overlap=True)
+    shared = result.report["shared_texels"]
+    assert shared["share"] > 0.95 and "stacked or mirrored" in result.warnings[0]
+    assert_shared_texels_follow_the_rule(shared, name, 128)
+
+
+def test_the_bake_operator_warns_of_shared_texels_and_refuses_stacked_uvs(capfd):
+    import re
+
+    import bpy
+
+    import addon
+    from addon.blender import bake_scenes
+
+    def bake_selected(name, size, allow_overlap=False):
+        for ob in bpy.context.view_layer.objects:
+            ob.select_set(ob.name == name)
+        bpy.context.view_layer.objects.active = bpy.data.objects[name]
+        settings = bpy.context.scene.gi_layers_bake
+        settings.size, settings.samples, settings.margin, settings.allow_overlap = size, 1, 0, allow_overlap
+        return bpy.ops.gi_layers.bake_ao()
+
+    addon.register()
+    try:
+        bake_scenes.smart_uv(levels=2)
+        capfd.readouterr()
+        assert bake_selected("Suzanne", 512) == {"FINISHED"}
+        out = capfd.readouterr().out
+        assert re.search(r"Warning: [\d,]+ of [\d,]+ baked texels \(0\.\d\d%\) are covered by more than one face", out), out
+        assert "Suzanne_AO" in bpy.data.images
+        bake_scenes.smart_uv(levels=1, mirrored=True)
+        with pytest.raises(RuntimeError, match=r"over the 1%.*Allow Overlap"):
+            bake_selected("Suzanne", 128)
+        capfd.readouterr()
+        assert bake_selected("Suzanne", 128, allow_overlap=True) == {"FINISHED"}
+        assert "Warning: " in capfd.readouterr().out
+    finally:
+        addon.unregister()
+
+
+def test_cli_bakes_shared_texels_with_a_warning_and_refuses_stacked_uvs(tmp_path):
+    import bpy
+
+    from addon.blender import bake_scenes
+
+    bake_scenes.smart_uv(levels=2)
+    touching = tmp_path / "touching.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(touching))
+    bake_scenes.smart_uv(levels=1, mirrored=True)
+    stacked = tmp_path / "stacked.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(stacked))
+    run = gilayers("bake", "--blend", touching, "--object", "Suzanne", "--size", 512, "--samples", 1, "--margin", 0,
+                   "--out", tmp_path / "touching.png")
+    assert run.returncode == 0, run.stderr
+    report = json.loads((tmp_path / "touching.json").read_text())
+    shared = report["shared_texels"]
+    assert 0 < shared["count"] == len(shared["texels"]) and shared["share"] <= core_bake.SHARED_TEXELS_LIMIT
+    assert f"gilayers: warning: {shared['count']:,} of {shared['covered_texels']:,} baked texels" in run.stderr
+    assert report["warnings"] and all(f >= 0 for _, _, _, f in shared["texels"])
+    out = tmp_path / "stacked.png"
+    bad = gilayers("bake", "--blend", stacked, "--object", "Suzanne", "--size", 128, "--samples", 1, "--out", out)
+    assert bad.returncode == 2 and not out.exists()
+    assert bad.stderr.startswith("gilayers: error: overlapping UVs:") and bad.stderr.count("\n") == 1, bad.stderr
+    assert "(100.00%)" in bad.stderr and "--allow-overlap" in bad.stderr
+    run = gilayers("bake", "--blend", stacked, "--object", "Suzanne", "--size", 128, "--samples", 1, "--out", out,
+                   "--allow-overlap")
+    assert run.returncode == 0 and out.exists() and "gilayers: warning:" in run.stderr, run.stderr

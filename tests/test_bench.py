@@ -63,3 +63,116 @@ def test_bench_measures_every_ao_method_and_peer_and_rerenders_its_tables(tmp_pa
                             capture_output=True, text=True, timeout=300)
     assert tables.returncode == 0 and tables.stdout.strip() == (out / "bench.md").read_text().strip()
     assert exr._openimageio().ImageInput.open(str(out / "error_time.png")) is not None
+
+
+# -- cache keys ------------------------------------------------------------------------------
+
+
+def _repository_copy(tmp_path):
+    """The files the bench's keys may read, copied, so a test can change them."""
+    import shutil
+
+    root = tmp_path / "repo"
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    shutil.copytree(os.path.join(repo, "addon"), root / "addon", ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy(os.path.join(repo, "README.md"), root / "README.md")
+    return root
+
+
+def _append(path, text="\n# changed\n"):
+    with open(path, "a") as f:
+        f.write(text)
+
+
+def test_cycles_images_are_rendered_again_for_another_blender_or_a_changed_scene_only(tmp_path, monkeypatch):
+    # A stand-in for Cycles counts the renders: the cached reference and peer are reused
+    # until the Blender build or a scene builder changes, and not for an unrelated file.
+    from types import SimpleNamespace
+
+    from addon.blender import bench
+
+    renders = []
+
+    def render(scene, view_layer, samples, seed=0):
+        renders.append((samples, seed))
+        depth = np.ones((4, 8, 1), np.float32)
+        return {"depth": depth, "ao": np.full((4, 8, 1), 0.5 + 0.01 * seed, np.float32)}, \
+            {"render_seconds": 0.1, "seed": seed}
+
+    root = _repository_copy(tmp_path)
+    monkeypatch.setattr(bench.reference, "render_reference", render)
+    monkeypatch.setattr(bench, "REFERENCE_DIR", tmp_path / "reference")
+    monkeypatch.setattr(bench, "CACHE_DIR", tmp_path / "cache")
+    monkeypatch.setattr(bench, "ROOT", root)
+    scene = SimpleNamespace(render=SimpleNamespace(resolution_x=8, resolution_y=4), view_layers=[None])
+    source = bench.Source("corner_room")
+
+    def rendered():
+        before = len(renders)
+        bench.cached_reference(source, scene, 4)
+        bench.cached_peer(source, scene, 2)
+        return len(renders) - before
+
+    assert rendered() == 3  # the reference's two seeds and the peer
+    assert rendered() == 0
+    _append(root / "README.md")
+    _append(root / "addon" / "shaders" / "rt_ao.frag", "\n// changed\n")
+    assert rendered() == 0  # our shaders do not change Cycles' pixels
+    real = bench.blender_build() if hasattr(bench, "blender_build") else "5.3.0"
+    monkeypatch.setattr(bench, "blender_build", lambda: "4.5.15 LTS 0123456789ab", raising=False)
+    assert rendered() == 3
+    monkeypatch.setattr(bench, "blender_build", lambda: real, raising=False)
+    assert rendered() == 0
+    _append(root / "addon" / "blender" / "scenes.py")
+    assert rendered() == 3
+
+
+def test_cache_keys_change_with_what_changes_their_numbers_and_nothing_else(tmp_path):
+    from addon.blender import bench
+
+    root = _repository_copy(tmp_path)
+    source = bench.Source("corner_room")
+
+    def keys(blender="5.3.0 02f0899d78e3", reference_samples=64, repeat=3, renderer="llvmpipe", src=source):
+        return (bench.cycles_key(src, root, blender),
+                bench.rows_key(src, reference_samples, repeat, renderer, root, blender))
+
+    base = keys()
+    assert keys() == base
+    cycles, rows = base
+    for changed in (keys(blender="4.5.15 LTS 3c1a2e9f0b7d"), keys(blender="5.3.0 another-build")):
+        assert changed[0] != cycles and changed[1] != rows
+    for changed in (keys(reference_samples=512), keys(repeat=5), keys(renderer="a GPU")):
+        assert changed[0] == cycles and changed[1] != rows
+    assert keys(src=bench.Source("stairs_columns")) != base
+    # (file, does it change Cycles' images, does it change the measured rows)
+    for rel, text, cycles_change in (
+            ("README.md", "\nchanged\n", False),
+            ("addon/shaders/rt_ao.frag", "\n// changed\n", False),
+            ("addon/core/compare.py", "\n# changed\n", False),
+            ("addon/blender/extract.py", "\n# changed\n", False),
+            ("addon/blender/bench.py", "\n\ndef tables_footnote():\n    return 1\n", False),
+            ("addon/blender/reference.py", "\n# changed\n", True),
+            ("addon/blender/scenes.py", "\n# changed\n", True)):
+        path = root / rel
+        before = path.read_text()
+        _append(path, text)
+        new_cycles, new_rows = keys()
+        assert (new_cycles != cycles) == cycles_change, rel
+        assert (new_rows != rows) == (rel != "README.md"), rel
+        path.write_text(before)
+        assert keys() == base
+    # What renders the references, in bench.py itself: its seeds change Cycles' images.
+    path = root / "addon" / "blender" / "bench.py"
+    text = path.read_text()
+    path.write_text(text.replace("seed=100 + samples", "seed=200 + samples"))
+    assert keys()[0] != cycles
+    path.write_text(text)
+    # A .blend: keyed by its bytes, not its time.
+    blend = tmp_path / "room.blend"
+    blend.write_bytes(b"BLENDER-v503 one")
+    first = keys(src=bench.Source("room", blend))
+    os.utime(blend, ns=(1, 1))
+    assert keys(src=bench.Source("room", blend)) == first
+    blend.write_bytes(b"BLENDER-v503 two")
+    assert keys(src=bench.Source("room", blend)) != first

@@ -61,6 +61,14 @@ def _uv_of(mesh, object_name: str, uv_map: str | None) -> np.ndarray | None:
     return uv.reshape(-1, 2)
 
 
+def _corner_faces(mesh) -> np.ndarray:
+    """The face (polygon index) of each face corner, for naming faces in reports."""
+    starts = np.empty(len(mesh.polygons), dtype=np.int32)
+    if starts.size:
+        mesh.polygons.foreach_get("loop_start", starts)
+    return (np.searchsorted(starts, np.arange(len(mesh.loops)), side="right") - 1).astype(np.int32)
+
+
 def baked_objects(names: list[str]) -> list:
     if not names:
         raise BakeError("no object to bake: name at least one (--object NAME)")
@@ -97,7 +105,7 @@ def prepare(names: list[str], scene=None, view_layer=None, uv_map: str | None = 
                 uv = _uv_of(mesh, ob.name, uv_map) if need_uv else None
                 read[ob.name] = (arrays, uv, np.array(evaluated.matrix_world, dtype=np.float64),
                                  float(getattr(ob, "shadow_terminator_geometry_offset", 0.1)),
-                                 len(mesh.vertices), len(mesh.loops))
+                                 _corner_faces(mesh) if need_uv else None)
             finally:
                 if temporary:
                     evaluated.to_mesh_clear()
@@ -117,8 +125,8 @@ def prepare(names: list[str], scene=None, view_layer=None, uv_map: str | None = 
             raise BakeError(f"object {arrays.name!r} has no vertices")
         boxes.append((p.min(axis=0), p.max(axis=0)))
     world_to_frame = core_bake.frame_of(boxes)
-    meshes = [core_bake.bake_mesh(name, arrays, world_to_frame @ matrix, uv, offset)
-              for name, (arrays, uv, matrix, offset, *_) in read.items()]
+    meshes = [core_bake.bake_mesh(name, arrays, world_to_frame @ matrix, uv, offset, faces)
+              for name, (arrays, uv, matrix, offset, faces) in read.items()]
     if distance is None:
         distance = world.ao_distance
     return BakeInputs(core_bake.in_frame(world, world_to_frame), meshes, world_to_frame, float(distance), seconds)

@@ -36,6 +36,11 @@ class GILayersBakeSettings(bpy.types.PropertyGroup):
                                    ("ADJACENT_FACES", "Adjacent Faces", "Fill from the faces across each island edge")],
         default="EXTEND")
     uv_map: bpy.props.StringProperty(name="UV Map", default="", description="UV map to bake through (empty: the active one)")
+    allow_overlap: bpy.props.BoolProperty(
+        name="Allow Overlap", default=False,
+        description=(f"Bake stacked or mirrored UV layouts too (more than {core_bake.SHARED_TEXELS_LIMIT:.0%} of the texels "
+                     "covered by two faces; fewer are always baked, with a warning): each such texel is baked from "
+                     "the last face covering it"))
     domain: bpy.props.EnumProperty(name="Domain", items=[("POINT", "Vertex", ""), ("CORNER", "Face Corner", "")], default="POINT")
     attribute: bpy.props.StringProperty(name="Attribute", default="AO")
     image_name: bpy.props.StringProperty(name="Image", default="", description="Image datablock (empty: <object>_AO)")
@@ -65,11 +70,12 @@ class GI_LAYERS_OT_bake_ao(bpy.types.Operator):
                 inputs = bake.prepare(names, context.scene, context.view_layer, settings.uv_map or None, True, distance)
                 steps = core_bake.iter_bake_uv(inputs.scene, inputs.meshes, (settings.size, settings.size), settings.samples,
                                                inputs.distance, margin=settings.margin, margin_type=settings.margin_type,
-                                               **bake.RASTER_RULES)
+                                               allow_overlap=settings.allow_overlap, **bake.RASTER_RULES)
                 image_name = settings.image_name or f"{names[0]}_AO"
 
                 def finish(result):
                     image = bake.store_image(result, image_name)
+                    self._warn(result)
                     return f"baked AO of {len(names)} object(s) into image {image.name!r}"
             else:
                 steps, finish = self._vertex_steps(context, names, settings, distance)
@@ -134,9 +140,11 @@ class GI_LAYERS_OT_bake_ao(bpy.types.Operator):
         distance = None if settings.use_world_distance else settings.distance
         try:
             if settings.target == "IMAGE":
-                _, image = bake.bake_uv(names, (settings.size, settings.size), settings.samples, distance, context.scene,
-                                        context.view_layer, settings.uv_map or None, settings.image_name or None,
-                                        margin=settings.margin, margin_type=settings.margin_type)
+                result, image = bake.bake_uv(names, (settings.size, settings.size), settings.samples, distance,
+                                             context.scene, context.view_layer, settings.uv_map or None,
+                                             settings.image_name or None, margin=settings.margin,
+                                             margin_type=settings.margin_type, allow_overlap=settings.allow_overlap)
+                self._warn(result)
                 self.report({"INFO"}, f"baked AO into image {image.name!r}")
             else:
                 for name in names:
@@ -147,6 +155,11 @@ class GI_LAYERS_OT_bake_ao(bpy.types.Operator):
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
         return {"FINISHED"}
+
+    def _warn(self, result) -> None:
+        """The bake's warnings (texels shared by several faces) in Blender's report."""
+        for line in result.warnings:
+            self.report({"WARNING"}, line)
 
     def _end(self, context):
         wm = context.window_manager
@@ -176,6 +189,7 @@ def draw_bake_panel(layout, context) -> None:
         layout.prop(settings, "size")
         layout.prop(settings, "uv_map")
         layout.prop(settings, "image_name")
+        layout.prop(settings, "allow_overlap")
         col = layout.column(align=True)
         col.prop(settings, "margin")
         col.prop(settings, "margin_type")

@@ -96,6 +96,40 @@ def small_islands(texels: int = 64, island: float = 3.0):
     return scene, "Tiles"
 
 
+def smart_uv(levels: int = 3, mirrored: bool = False):
+    """Suzanne subdivided ``levels`` times (62,976 triangles at 3: dense and irregular, as
+    scans are), smooth, unwrapped with Smart UV Project at its defaults (islands packed
+    edge to edge, so some touch within a texel), tilted onto a ground plane.
+    ``mirrored``: only the +X half is unwrapped and a Mirror modifier (applied) adds the
+    other half on the same UVs, a stacked layout."""
+    scene = scenes.empty_file()
+    scene.world.light_settings.distance = 0.5
+    ob = scenes.primitive("monkey", "Suzanne", size=1.0, location=(0.0, 0.0, 0.45), rotation=(0.6, 0.0, 0.0))
+    if mirrored:
+        import bmesh
+
+        bm = bmesh.new()
+        bm.from_mesh(ob.data)
+        bmesh.ops.delete(bm, geom=[v for v in bm.verts if v.co.x < -1e-4], context="VERTS")
+        bm.to_mesh(ob.data)
+        bm.free()
+    if levels:
+        modifier = ob.modifiers.new("Subdivision", "SUBSURF")
+        modifier.levels = modifier.render_levels = levels
+        bpy.ops.object.modifier_apply(modifier=modifier.name)
+    ob.data.shade_smooth()
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.mesh.select_all(action="SELECT")
+    bpy.ops.uv.smart_project()
+    bpy.ops.object.mode_set(mode="OBJECT")
+    if mirrored:
+        modifier = ob.modifiers.new("Mirror", "MIRROR")
+        modifier.use_mirror_merge = False
+        bpy.ops.object.modifier_apply(modifier=modifier.name)
+    _ground(scene, 4.0)
+    return scene, "Suzanne"
+
+
 def without_uv():
     scene, name = occluders()
     mesh = bpy.data.objects[name].data

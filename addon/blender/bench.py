@@ -20,8 +20,9 @@ a sweep of rays per pixel for ray-traced methods (``*_rt``), and Cycles' own AO 
 
 Everything expensive is cached and the run resumes where it stopped: references in
 ``build/reference/``, Cycles peers and every measured row under
-``build/bench/cache/`` (rows keyed by a hash of the code and shaders, so a change
-re-measures). Output in ``--out-dir``: ``bench.json`` (everything; ``--tables-from``
+``build/bench/cache/``, each keyed by what can change its numbers (``cycles_key``,
+``rows_key``): a new Blender or a changed scene re-renders Cycles, a changed shader
+re-measures the rows but reuses Cycles' images. Output in ``--out-dir``: ``bench.json`` (everything; ``--tables-from``
 re-renders its tables), ``bench.md``, ``error_time.png`` (error against time, log time
 axis, each method's Pareto front) and ``contact_sheet.png`` (AO and signed error maps).
 ``--publish`` copies them to ``docs/measurements/`` and replaces the README's table.
@@ -29,6 +30,8 @@ axis, each method's Pareto front) and ``contact_sheet.png`` (AO and signed error
 
 from __future__ import annotations
 
+import ast
+import functools
 import hashlib
 import json
 import math
@@ -47,7 +50,7 @@ import numpy as np
 from ..core import exr, gl
 from ..core.compare import COVERED_BELOW, ao_errors, silhouettes, split_noise_mae
 from ..core.errors import GILayersError
-from ..core.bench_report import markdown, plot, publish
+from ..core.bench_report import machine_line, markdown, plot, publish  # machine_line: for scripts/tune_ao.py
 from ..core.figures import error_colors, labelled_grid
 from ..core.params import PRESET_NAMES
 from ..core.passes import GRAPH
@@ -106,14 +109,14 @@ class Source:
     name: str
     blend: Path | None = None
 
-    @property
-    def key(self) -> str:
-        """Cache key: the name, and for a file its size and modification time."""
-        if self.blend is None:
-            return self.name
-        st = self.blend.stat()
-        digest = hashlib.sha1(f"{self.blend.resolve()}:{st.st_size}:{st.st_mtime_ns}".encode()).hexdigest()[:8]
-        return f"{self.name}-{digest}"
+    def scene_digest(self, root: Path | None = None) -> str:
+        """What the scene is made of: the builders' file (for a .blend too: it sets the
+        resolution), and for a .blend the file's bytes (not its name or time)."""
+        parts = [files_digest(SCENE_FILES, root)]
+        if self.blend is not None:
+            st = self.blend.stat()
+            parts.append(_file_sha1(str(self.blend.resolve()), st.st_size, st.st_mtime_ns))
+        return _digest("scene", self.name, *parts)
 
     def load(self, resolution: tuple[int, int]):
         if self.blend is None:
@@ -137,15 +140,98 @@ def sources(names: list[str], blends: list[Path]) -> list[Source]:
 # -- caches -----------------------------------------------------------------------------
 
 
-def code_hash() -> str:
-    """Hash of the core and shaders: a cached row is reused only for identical code."""
+# The files (relative to the repository; a folder: every file in it) each cache key
+# digests: see ``cycles_key`` and ``rows_key`` for why these.
+SCENE_FILES = ("addon/blender/scenes.py",)  # the scene builders
+REFERENCE_FILES = ("addon/blender/reference.py", "addon/core/exr.py")  # Cycles' settings, the stored format
+REFERENCE_CODE = ("addon/blender/bench.py", ("Source", "cached_reference", "cached_peer"))  # renders, stores them
+PIPELINE_FILES = ("addon/core", "addon/shaders", "addon/blender/extract.py", "addon/blender/bench.py")
+
+
+def _digest(*parts) -> str:
     h = hashlib.sha1()
-    for base in (ROOT / "addon" / "core", ROOT / "addon" / "shaders"):
-        for path in sorted(base.rglob("*")):
-            if path.is_file() and path.suffix in (".py", ".glsl", ".frag", ".vert", ".comp"):
-                h.update(str(path.relative_to(ROOT)).encode())
-                h.update(path.read_bytes())
+    for part in parts:
+        h.update(str(part).encode())
+        h.update(b"\0")
     return h.hexdigest()[:12]
+
+
+@functools.lru_cache(maxsize=None)
+def _file_sha1(path: str, size: int, mtime_ns: int) -> str:
+    """A file's content hash (a .blend can be large: hashed once per size and time)."""
+    h = hashlib.sha1()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def files_digest(paths, root: Path | None = None) -> str:
+    """Digest of files and of every file under folders (paths relative to ``root``,
+    by default the repository's)."""
+    root = root or ROOT
+    h = hashlib.sha1()
+    for rel in paths:
+        base = root / rel
+        if not base.exists():
+            raise GILayersError(f"the bench's cache key needs {base}, which does not exist")
+        files = sorted(p for p in base.rglob("*") if p.is_file()) if base.is_dir() else [base]
+        for path in files:
+            if "__pycache__" in path.parts:
+                continue
+            h.update(str(path.relative_to(root)).encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def definitions_digest(path: Path, names) -> str:
+    """Digest of the source of the named top-level functions and classes of a file."""
+    source = path.read_text()
+    found = {node.name: ast.get_source_segment(source, node) for node in ast.parse(source).body
+             if isinstance(node, (ast.FunctionDef, ast.ClassDef)) and node.name in names}
+    missing = [n for n in names if n not in found]
+    if missing:
+        raise GILayersError(f"the bench's cache key reads {', '.join(missing)} from {path}, which defines none such")
+    return _digest(*(found[n] for n in names))
+
+
+def blender_build() -> str:
+    """The Blender that renders Cycles' images: version and build hash."""
+    build = bpy.app.build_hash
+    return f"{bpy.app.version_string} {build.decode() if isinstance(build, bytes) else build}"
+
+
+def cycles_key(source: Source, root: Path | None = None, blender: str | None = None) -> str:
+    """Key of Cycles' images of ``source``: its references (``build/reference/``) and
+    peers (``build/bench/cache/<scene>/cycles_*``). Their pixels are Cycles', so the key
+    holds what Cycles renders and how: the Blender build (``blender_build``: version
+    and build hash, Cycles ships inside it), the scene (``Source.scene_digest``: the
+    builders' file, a .blend's bytes), the Cycles settings and the stored format
+    (``REFERENCE_FILES``) and the bench's code that renders and stores them
+    (``REFERENCE_CODE``, read from bench.py by name). Not our core, shaders or
+    extraction: changing those must not re-render Cycles. The resolution and sample
+    count are in the file names."""
+    root = root or ROOT
+    code_file, names = REFERENCE_CODE
+    return _digest("cycles", blender or blender_build(), source.scene_digest(root),
+                   files_digest(REFERENCE_FILES, root), definitions_digest(root / code_file, names))
+
+
+def rows_key(source: Source, reference_samples: int, repeat: int, renderer: str, root: Path | None = None,
+             blender: str | None = None) -> str:
+    """Key of the measured rows of ``source`` (``build/bench/cache/<scene>/<layer>_<point>_*``).
+    Their errors are against the reference, so its key (``cycles_key``: Blender, scene,
+    Cycles settings) and sample count; their images come from every file of our
+    pipeline (``PIPELINE_FILES``: core and shaders, the extraction, this bench); their
+    times from the GL renderer (vendor, renderer, version) and ``repeat`` (the median
+    of how many runs). Anything else (the README, the docs, another scene) reuses them."""
+    return _digest("rows", cycles_key(source, root, blender), reference_samples, repeat, renderer,
+                   files_digest(PIPELINE_FILES, root))
+
+
+def code_hash(root: Path | None = None) -> str:
+    """Digest of the pipeline's files, recorded in a run's report."""
+    return files_digest(PIPELINE_FILES, root)
 
 
 def _safe(label: str) -> str:
@@ -157,13 +243,17 @@ def cached_reference(source: Source, scene, samples: int) -> tuple[dict, dict]:
     seeds, and half their difference, whose mean square is the mean's own noise
     variance; rendered once per scene, size and sample count."""
     w, h = scene.render.resolution_x, scene.render.resolution_y
-    path = REFERENCE_DIR / f"{source.key}_{w}x{h}_2x{samples}spp.exr"
+    path = REFERENCE_DIR / f"{source.name}_{w}x{h}_2x{samples}spp_{cycles_key(source)}.exr"
     meta = path.with_suffix(".json")
     if path.exists() and meta.exists():
         channels = exr.read_channels(path)
-        if "ViewLayer.AONoise.V" in channels:  # older caches lack the noise image
-            return ({"depth": channels["ViewLayer.Depth.Z"], "ao": channels["ViewLayer.AO.V"],
-                     "noise": channels["ViewLayer.AONoise.V"]}, json.loads(meta.read_text()))
+        layers = {"depth": channels["ViewLayer.Depth.Z"], "ao": channels["ViewLayer.AO.V"],
+                  "noise": channels["ViewLayer.AONoise.V"]}
+        # The noise measure is ours, not Cycles': computed again from the images, so a
+        # change to compare.py needs no new render.
+        info = {**json.loads(meta.read_text()), "noise_mae": split_noise_mae(
+            layers["ao"] + layers["noise"], layers["ao"] - layers["noise"], layers["depth"])}
+        return layers, info
     first, report_a = reference.render_reference(scene, scene.view_layers[0], samples, seed=1)
     second, report_b = reference.render_reference(scene, scene.view_layers[0], samples, seed=2)
     depth, a, b = first["depth"][..., 0], first["ao"][..., 0], second["ao"][..., 0]
@@ -181,8 +271,8 @@ def cached_reference(source: Source, scene, samples: int) -> tuple[dict, dict]:
 def cached_peer(source: Source, scene, samples: int) -> tuple[np.ndarray, float]:
     """Cycles' AO at ``samples`` spp (a seed of its own) and its render time."""
     w, h = scene.render.resolution_x, scene.render.resolution_y
-    folder = CACHE_DIR / f"{source.key}_{w}x{h}"
-    path = folder / f"cycles_{samples}spp.exr"
+    folder = CACHE_DIR / f"{source.name}_{w}x{h}"
+    path = folder / f"cycles_{samples}spp_{cycles_key(source)}.exr"
     meta = path.with_suffix(".json")
     if path.exists() and meta.exists():
         return exr.read_channels(path)["ViewLayer.AO.V"], json.loads(meta.read_text())["render_seconds"]
@@ -235,7 +325,7 @@ class Progress:
               file=sys.stderr, flush=True)
 
 
-def bench_source(source: Source, args, methods: list[str], progress: Progress, code: str):
+def bench_source(source: Source, args, methods: list[str], progress: Progress, renderer: str):
     """All rows of one scene, the scene's facts, and the contact sheet's tiles."""
     scene = source.load(args.resolution)
     w, h = args.resolution
@@ -250,14 +340,15 @@ def bench_source(source: Source, args, methods: list[str], progress: Progress, c
                             "compared; use a larger --resolution")
     progress.step(f"{source.name} reference", f"{ref_info['samples']} spp, noise MAE {ref_info['noise_mae']:.4f}")
     rows, tiles = [], [("reference", np.repeat(ref["ao"][..., None], 3, -1))]
-    folder = CACHE_DIR / f"{source.key}_{w}x{h}"
+    folder = CACHE_DIR / f"{source.name}_{w}x{h}"
     folder.mkdir(parents=True, exist_ok=True)
+    row_key = rows_key(source, args.reference_samples, args.repeat, renderer)
     for layer in methods:
         points = sweep(layer, args.max_rays)
         shown = default_point(layer, points)
         for label, settings in points:
-            cache = folder / f"{layer}_{_safe(label)}_{code}.json"
-            image = folder / f"{layer}_{_safe(label)}_{code}.exr"
+            cache = folder / f"{layer}_{_safe(label)}_{row_key}.json"
+            image = folder / f"{layer}_{_safe(label)}_{row_key}.exr"
             needs_image = label == shown
             if cache.exists() and not args.fresh and (not needs_image or image.exists()):
                 row = json.loads(cache.read_text())
@@ -418,9 +509,10 @@ def main(args) -> int:
     print(f"gilayers bench: {len(todo)} scene(s) at {w}x{h}, methods {', '.join(methods)}, Cycles peers "
           f"{', '.join(map(str, args.peer_samples))} spp, reference 2x{args.reference_samples} spp", file=sys.stderr)
     code = code_hash()
+    renderer = json.dumps(gl.renderer_info(), sort_keys=True)
     rows, infos, sheet = [], [], []
     for source in todo:
-        scene_rows, info, tiles = bench_source(source, args, methods, progress, code)
+        scene_rows, info, tiles = bench_source(source, args, methods, progress, renderer)
         rows += scene_rows
         infos.append(info)
         sheet.append((source.name, tiles))

@@ -12,12 +12,17 @@ the origin; Cycles, in float32 world space, loses it).
 
 UV bake, per tile of the image (memory stays bounded at any size):
 1. coverage (``bake_coverage.frag``): how many UV triangles own each texel centre; two
-   or more is an overlap, refused (unless allowed) before any ray is traced;
+   or more make a shared texel. Islands that touch within a texel share a few (Smart UV
+   Project packs islands edge to edge: a Suzanne subdivided three times shares 0.14 % of
+   its texels at 512²); those are baked, each from one face, with a warning. More than
+   ``SHARED_TEXELS_LIMIT`` of the baked texels means a stacked or mirrored layout,
+   refused (unless allowed) before any ray is traced;
 2. the locator (``bake_locate.vert/.frag``): the triangle of each texel, and for margin
    texels the nearest triangle's point, extended or unfolded into the adjacent face;
    each UV triangle is drawn as its bounding box grown by a texel, and only those on an
    island's border (``uv_border``) grown by the margin, so a dense mesh costs a few
-   fragments per texel, not a margin-wide box per triangle;
+   fragments per texel, not a margin-wide box per triangle. A shared texel goes to the
+   highest-numbered of its faces (``SHARED_TEXEL_RULE``), as in Blender's bake;
 3. for each sub-texel pass: the texels' sample points (``bake_subtexel.frag``), the
    surface samples (``bake_points.frag``) and ``raytrace.ao.trace_ao`` against the whole
    scene's grid, which holds every object within the AO distance of the baked ones
@@ -57,6 +62,14 @@ ROW_BITS = 10  # BAKE_ROW_BITS in the bake shaders
 NONE = 0xFFFFFFFF
 MARGIN_TYPES = ("EXTEND", "ADJACENT_FACES")  # Blender's bake.margin_type values
 DOMAINS = ("POINT", "CORNER")  # colour attribute domains
+# Above this share of the baked texels, texel centres covered by two or more faces are
+# not islands touching within a texel but a stacked or mirrored layout: refused unless
+# overlaps are allowed.
+SHARED_TEXELS_LIMIT = 0.01
+SHARED_TEXEL_RULE = ("each is baked from the last face covering its centre (the highest face index, as in Blender's "
+                     "bake; in an atlas, of the last object named)")
+SHARED_TEXELS_LISTED = 100_000  # at most this many shared texels (the first, tile by tile) are listed in a report
+ALLOW_OVERLAP_HINT = "--allow-overlap (Python: allow_overlap=True; bake panel: Allow Overlap)"
 
 
 class BakeError(GILayersError):
@@ -86,6 +99,7 @@ class BakeMesh:
     corner_normals: np.ndarray  # (C, 3) float32, object space
     uv: np.ndarray | None  # (C, 2) float64, or None: the mesh has no UV map
     vertex_count: int = 0
+    triangle_faces: np.ndarray | None = None  # (T,) the mesh face of each triangle (None: reports name triangles)
 
     @property
     def triangle_count(self) -> int:
@@ -99,8 +113,9 @@ def translation(offset) -> np.ndarray:
 
 
 def bake_mesh(name: str, mesh: MeshArrays, object_to_frame: np.ndarray, uv: np.ndarray | None,
-              terminator_offset: float | None = None) -> BakeMesh:
-    """A ``BakeMesh`` from extraction's arrays, placed by ``object_to_frame`` (float64)."""
+              terminator_offset: float | None = None, corner_faces: np.ndarray | None = None) -> BakeMesh:
+    """A ``BakeMesh`` from extraction's arrays, placed by ``object_to_frame`` (float64).
+    ``corner_faces``: the face each corner belongs to, so reports can name faces."""
     if uv is not None:
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
         if uv.shape[0] != mesh.corner_vertices.shape[0]:
@@ -118,8 +133,9 @@ def bake_mesh(name: str, mesh: MeshArrays, object_to_frame: np.ndarray, uv: np.n
     corners = mesh.triangles.astype(np.int64)
     if det < 0:  # flatten swapped corners 1 and 2 to keep the front winding
         corners = corners[:, [0, 2, 1]]
+    faces = None if corner_faces is None else np.asarray(corner_faces, np.int64)[corners[:, 0]]
     return BakeMesh(name, triangles, corners, mesh.corner_vertices, mesh.vertex_positions, mesh.corner_normals, uv,
-                    int(mesh.vertex_positions.shape[0]))
+                    int(mesh.vertex_positions.shape[0]), faces)
 
 
 def frame_of(world_boxes: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
@@ -334,6 +350,7 @@ class UVBakeResult:
     ao: np.ndarray  # (H, W) float32, row 0 at the *bottom* (v = 0, Blender's pixel order); 0 where nothing baked
     kind: np.ndarray  # (H, W) uint8: 0 nothing, 1 inside a UV triangle, 2 margin
     report: dict = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)  # for the user: shared texels baked from one face
 
     def rgba(self) -> np.ndarray:
         """(H, W, 4) float32, row 0 at the bottom: AO in RGB, alpha 1 where baked."""
@@ -351,6 +368,19 @@ def _tiles(size: tuple[int, int], tile: int):
 def _instance_buffer(ids: np.ndarray):
     ctx = gl.context()
     return ctx.buffer(np.ascontiguousarray(ids, np.int32).tobytes())
+
+
+def _owner_of(meshes: list[BakeMesh], triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Global triangle ids -> (object index, its face: ``triangle_faces``, else the triangle)."""
+    first = np.cumsum([0] + [m.triangle_count for m in meshes])
+    obj = np.searchsorted(first, triangles, side="right") - 1
+    local = triangles - first[obj]
+    face = local.copy()
+    for i, m in enumerate(meshes):
+        if m.triangle_faces is not None:
+            mine = obj == i
+            face[mine] = m.triangle_faces[local[mine]]
+    return obj, face
 
 
 def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, int], samples: int, distance: float,
@@ -414,7 +444,8 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
         uv_textures = {"u_bake_uvs": data.uvs, "u_bake_adjacent": data.adjacent}
 
         def draw_boxes(prog, fbo, x0, y0, tw, th, groups, uniforms):
-            """Each (triangle ids, reach) group as instanced boxes into one tile."""
+            """Each (triangle ids, reach) group as instanced boxes into one tile, in order
+            (fragments of a draw arrive in triangle order)."""
             for ids, group_reach in groups:
                 if ids.size == 0:
                     continue
@@ -430,9 +461,10 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
                     vao.release()
                     buf.release()
 
-        # 1. coverage, all tiles, before any ray: overlaps are refused early.
+        # 1. coverage, all tiles, before any ray: stacked layouts are refused early.
         covered = overlapping = 0
-        for (x0, y0, tw, th), ids in zip(tiles, tile_ids):
+        shared_bits = {}  # tile index -> its shared texels (centre covered twice or more), packed bits
+        for tile_index, ((x0, y0, tw, th), ids) in enumerate(zip(tiles, tile_ids)):
             if ids.size == 0:
                 continue
             count_tex = ctx.texture((tw, th), 1, dtype="f4")
@@ -445,7 +477,10 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
                 ctx.disable(ctx.BLEND)
                 counts = np.frombuffer(count_tex.read(), np.float32)
                 covered += int(np.count_nonzero(counts >= 1))
-                overlapping += int(np.count_nonzero(counts >= 2))
+                shared = counts >= 2
+                if shared.any():
+                    overlapping += int(np.count_nonzero(shared))
+                    shared_bits[tile_index] = np.packbits(shared)
             finally:
                 ctx.disable(ctx.BLEND)
                 fbo.release()
@@ -454,11 +489,20 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
             raise BakeError(
                 f"the UV map of {', '.join(repr(m.name) for m in meshes)} covers no texel of the {w}x{h} image "
                 "(its islands lie outside the 0..1 UV square or are smaller than a texel)")
-        if overlapping and not allow_overlap:
+        share = overlapping / covered
+        names = ", ".join(repr(m.name) for m in meshes)
+        if share > SHARED_TEXELS_LIMIT and not allow_overlap:
             raise BakeError(
-                f"overlapping UVs: {overlapping:,} of {covered:,} baked texels ({100 * overlapping / covered:.2f}%) are "
-                f"covered by more than one face of {', '.join(repr(m.name) for m in meshes)}, so they cannot hold "
-                "one surface's AO; unwrap without overlaps (UV > Pack Islands) or allow overlaps (first face wins)")
+                f"overlapping UVs: {overlapping:,} of {covered:,} baked texels ({share:.2%}) are covered by more than "
+                f"one face of {names}, over the {SHARED_TEXELS_LIMIT:.0%} that islands touching within a texel share: "
+                "the layout is stacked or mirrored. Unwrap without overlaps (UV > Pack Islands), or bake anyway with "
+                f"{ALLOW_OVERLAP_HINT}, each such texel from the last face covering it")
+        warnings = []
+        if overlapping:
+            why = ("UV islands touching within a texel" if share <= SHARED_TEXELS_LIMIT else
+                   "a stacked or mirrored layout, baked as overlaps are allowed")
+            warnings.append(f"{overlapping:,} of {covered:,} baked texels ({share:.2%}) are covered by more than one "
+                            f"face of {names} ({why}): {SHARED_TEXEL_RULE}")
         timings["coverage_seconds"] = time.perf_counter() - t0
 
         t1 = time.perf_counter()
@@ -472,6 +516,7 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
         kind = np.zeros((h, w), np.uint8)
         total_work = sum(ids.size > 0 for ids in tile_ids) * passes
         done = 0
+        shared_x, shared_y, shared_tri = [], [], []
         locate_seconds = trace_seconds = 0.0
         for tile_index, ((x0, y0, tw, th), ids) in enumerate(zip(tiles, tile_ids)):
             if ids.size == 0:
@@ -490,13 +535,26 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
                 ctx.enable(ctx.DEPTH_TEST)
                 ctx.depth_func = "<"
                 tile_border = border[ids]
+                rules = {"u_margin": float(margin), "u_adjacent": int(margin_type == "ADJACENT_FACES"),
+                         "u_conservative": int(bool(conservative))}
                 draw_boxes(locate, loc_fbo, x0, y0, tw, th,
                            [(ids[~tile_border], inner_reach), (ids[tile_border], border_reach)],
-                           {"u_margin": float(margin), "u_adjacent": int(margin_type == "ADJACENT_FACES"),
-                            "u_conservative": int(bool(conservative))})
+                           {**rules, "u_owners_only": 0})
+                if tile_index in shared_bits:
+                    # Texel centres two or more faces own go to the last face: only owners
+                    # drawn again, in triangle order, equal depths passing (bake_locate.frag).
+                    ctx.depth_func = "<="
+                    draw_boxes(locate, loc_fbo, x0, y0, tw, th, [(ids, inner_reach)], {**rules, "u_owners_only": 1})
                 ctx.disable(ctx.DEPTH_TEST)
                 loc = np.frombuffer(loc_tex.read(), np.float32).reshape(th, tw, 4)
                 kind[y0:y0 + th, x0:x0 + tw] = np.rint(loc[..., 3]).astype(np.uint8)
+                room = SHARED_TEXELS_LISTED - sum(a.size for a in shared_x)
+                if tile_index in shared_bits and room > 0:  # the first ones, tile by tile, are listed
+                    shared = np.unpackbits(shared_bits[tile_index], count=tw * th).astype(bool).reshape(th, tw)
+                    ys, xs = (a[:room] for a in np.nonzero(shared))
+                    shared_x.append(x0 + xs)
+                    shared_y.append(y0 + ys)
+                    shared_tri.append(loc.view(np.uint32)[ys, xs, 0].astype(np.int64))
                 locate_seconds += time.perf_counter() - t2
                 for j in range(passes):
                     gl.fullscreen("bake_subtexel.frag", point_fbo,
@@ -522,6 +580,17 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
         timings["locate_seconds"] = locate_seconds
         timings["trace_seconds"] = trace_seconds
         timings["total_seconds"] = time.perf_counter() - t0
+        xs, ys, tris = (np.concatenate(a) if a else np.zeros(0, np.int64) for a in (shared_x, shared_y, shared_tri))
+        order = np.lexsort((xs, ys))
+        objs, faces = _owner_of(meshes, tris[order])
+        shared_report = {
+            "count": overlapping, "covered_texels": covered, "share": share, "limit": SHARED_TEXELS_LIMIT,
+            "rule": SHARED_TEXEL_RULE, "listed": int(order.size),
+            # x, y: the texel (row 0 at the bottom); the face it was baked from: a mesh face index
+            # where the caller gave the faces (the Blender side does), else a triangle index.
+            "columns": ["x", "y", "object", "face" if all(m.triangle_faces is not None for m in meshes) else "triangle"],
+            "texels": [[int(x), int(y), meshes[o].name, int(f)] for x, y, o, f in zip(xs[order], ys[order], objs, faces)],
+        }
         report = {
             "target": "uv", "size": [w, h], "samples": samples, "subpixel_passes": passes, "distance": float(distance),
             "margin": margin, "margin_type": margin_type, "seed": seed, "tile": int(tile),
@@ -530,9 +599,10 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
             "zero_area_uv_triangles": zero_uv, "triangles_outside_uv_square": outside,
             "border_triangles": int(np.count_nonzero(border)),
             "texels_inside": int(np.count_nonzero(kind == 1)), "texels_margin": int(np.count_nonzero(kind == 2)),
-            "overlapping_texels": overlapping, "grid": grid_stats, **timings,
+            "overlapping_texels": overlapping, "shared_texels": shared_report, "warnings": warnings,
+            "grid": grid_stats, **timings,
         }
-        return UVBakeResult(ao, kind, report)
+        return UVBakeResult(ao, kind, report, warnings)
     finally:
         data.release()
         if grid is not None:

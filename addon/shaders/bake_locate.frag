@@ -7,7 +7,14 @@
 // fills them (measured against Cycles: every texel is baked whose square meets a face;
 // Blender 4.5-5.2 bake the texels whose centre a face covers, u_conservative = 0); where
 // several do, the one owning the centre wins (uv_triangle.glsl's ownership rule), then
-// the nearest.
+// the nearest. Where several own the centre (islands that touch or overlap within a
+// texel, stacked layouts), the highest-numbered face does, as in Blender's bake, whose
+// rasterizer writes faces in order and overwrites (measured on Cycles' bake, Blender
+// 4.5 and 5.3: two stacked quads give the texels to the second): tiles with such
+// texels are drawn a second time, owners only (u_owners_only), in ascending triangle
+// order with equal depths passing, so the last owner stays. Other ties keep the
+// first triangle drawn (the occluders' adjacent-faces margin differs from Cycles' by
+// 0.039 on average so, by 0.056 with the last).
 //
 // Texels outside every triangle whose square, grown by the margin, meets one (a
 // dilation by `margin` texels, 8-connected as Blender's margin filter grows) get the
@@ -28,6 +35,7 @@ uniform vec2 u_tile_origin;
 uniform float u_margin;    // texels
 uniform int u_adjacent;    // 1: adjacent-faces margin, 0: extend
 uniform int u_conservative; // 1: every texel whose square meets a face (Blender 5.3), 0: texel centres (4.5-5.2)
+uniform int u_owners_only;  // 1: only texel centres the triangle owns (the second draw for shared texels)
 
 flat in uint v_triangle;
 out vec4 out_locator;      // x triangle (uint bits), y, z weights of corners 1 and 2 (margin texels), w 1 inside / 2 margin
@@ -48,6 +56,7 @@ void main() {
     float area = edge_function(v[0], v[1], v[2]);
     if (area == 0.0) discard;  // a zero-area UV triangle covers nothing
     bool owned = covers(v, area, p);
+    if (u_owners_only == 1 && !owned) discard;
     vec3 w;
     int edge;
     float d = owned ? 0.0 : sqrt(nearest_on_triangle(v, p, w, edge));
