@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 import addon
-from addon.blender import api, properties, render_integration, scenes, ui
+import render_mode_scene
+from addon.blender import api, extract, properties, reference, render_integration, scenes, ui
 from addon.core import exr
+from addon.core.compare import gbuffer_agreement, silhouettes
 from addon.core.errors import GILayersError
 from addon.core.params import validate
 from addon.core.passes import GRAPH
@@ -45,16 +47,17 @@ def _scene(tmp_path, frames=(1, 3)):
 
 
 def test_register_unregister_leaves_nothing_and_registers_again():
-    handlers = len(bpy.app.handlers.render_pre)
+    events = ("render_pre", "render_complete", "render_cancel", "save_pre")
+    counts = {e: len(getattr(bpy.app.handlers, e)) for e in events}
     for _ in range(2):
         addon.register()
         assert hasattr(bpy.types.ViewLayer, "gi_layers")
         assert ui.VIEWLAYER_PT_gi_layers.is_registered and hasattr(bpy.ops.gi_layers, "render")
-        assert len(bpy.app.handlers.render_pre) == handlers + 1
+        assert {e: len(getattr(bpy.app.handlers, e)) for e in events} == {e: n + 1 for e, n in counts.items()}
         addon.unregister()
         assert not hasattr(bpy.types.ViewLayer, "gi_layers")
         assert not ui.VIEWLAYER_PT_gi_layers.is_registered
-        assert len(bpy.app.handlers.render_pre) == handlers
+        assert {e: len(getattr(bpy.app.handlers, e)) for e in events} == counts
 
 
 def test_settings_offer_every_layer_have_tooltips_and_are_saved(registered, tmp_path):
@@ -190,7 +193,7 @@ def test_every_rendered_frame_feeds_its_layers_to_the_compositor_node(registered
     for frame in (1, 2, 3):
         layers = exr.read_channels(tmp_path / "gi" / f"Scene_ViewLayer_{frame:04d}.exr")
         report = json.loads((tmp_path / "gi" / f"Scene_ViewLayer_{frame:04d}.json").read_text())
-        assert report["evaluation"] == "viewport" and report["frame"] == frame
+        assert report["evaluation"] == "render" and report["frame"] == frame
         composited = _written(tmp_path / "comp", frame)
         np.testing.assert_array_equal(composited["R"], layers["ViewLayer.AO_GTAO.V"])
         first = layers["ViewLayer.AO_GTAO.V"] if first is None else first
@@ -222,3 +225,55 @@ def test_multiply_ao_composites_image_times_ao(registered, tmp_path):
     assert (alpha == 1).mean() > 0.3 and ao[alpha == 1].min() < 0.9  # the box occludes the floor
     for c in "RGB":  # mix(image, image * AO, alpha)
         np.testing.assert_allclose(composited[c], rendered[c] * (1 - alpha + alpha * ao), rtol=1e-5, atol=1e-6)
+
+
+def test_a_renders_layers_are_of_the_geometry_blender_renders(registered, tmp_path):
+    # Render levels, render visibility, particle render amounts and Is Viewport all
+    # differ from the viewport here (render_mode_scene): the depth GI Layers hands to
+    # the compositor during an F12 render must be Cycles' Depth pass of that render.
+    scene = render_mode_scene.build(scenes.empty_file())
+    view_layer = scene.view_layers[0]
+    settings = view_layer.gi_layers
+    settings.enabled, settings.use_ao, settings.layer_depth = True, False, True
+    settings.output_directory = str(tmp_path / "gi")
+    reference.configure_cycles(scene, view_layer, samples=1, ao_distance=None)
+    scene.render.filepath = str(tmp_path / "cycles.exr")
+    bpy.ops.render.render(write_still=True)
+    theirs = exr.read_channels(tmp_path / "cycles.exr")[f"{view_layer.name}.Depth.Z"][..., None]
+    ours = exr.read_channels(tmp_path / "gi" / "Scene_ViewLayer_0001.exr")[f"{view_layer.name}.Depth.Z"][..., None]
+    normals = np.ones(ours.shape[:2] + (3,), np.float32)  # depth alone is compared
+    agreement = gbuffer_agreement({"depth": ours, "normal": normals}, {"depth": theirs, "normal": normals})
+    assert agreement["covered"] > 0.3 * agreement["pixels"]
+    assert agreement["coverage_differs_off_silhouette"] == 0, agreement
+    # Both rasterize the same float32 triangles at the pixel centre: float rounding only.
+    assert agreement["depth_rel_median"] < 1e-6 and agreement["depth_rel_p99"] < 1e-4, agreement
+    inner = ~silhouettes(theirs[..., 0])  # every pixel off the silhouettes, not just 99 %
+    assert np.max(np.abs(ours - theirs)[..., 0][inner] / theirs[..., 0][inner]) < 1e-4
+    report = json.loads((tmp_path / "gi" / "Scene_ViewLayer_0001.json").read_text())
+    rendered = 2 + 768 + 12 + 12 + 2 + 12 * (render_mode_scene.PARTICLES + 1)  # RenderHidden left out
+    assert report["evaluation"] == "render" and report["scene"]["triangles"] == rendered, report["scene"]
+    assert [s.name for s in bpy.data.scenes] == ["Scene"] and scene.render.engine == "CYCLES"
+
+
+def test_each_rendered_frame_is_evaluated_once_for_all_view_layers(registered, tmp_path, monkeypatch):
+    scene, settings = _scene(tmp_path)
+    settings.enabled = True
+    second = scene.view_layers.new("Second")
+    second.gi_layers.enabled, second.gi_layers.preset = True, "LOW"
+    second.gi_layers.output_directory = str(tmp_path / "gi")
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = 1
+    scene.render.filepath = str(tmp_path / "render" / "f_")
+    evaluated = []
+    original = extract.evaluate
+
+    def counted(scene, requests, inside_render=False):
+        evaluated.append((scene.frame_current, sorted(r.view_layer for r in requests)))
+        original(scene, requests, inside_render)
+
+    monkeypatch.setattr(extract, "evaluate", counted)
+    bpy.ops.render.render(animation=True)
+    assert evaluated == [(f, ["Second", "ViewLayer"]) for f in (1, 2, 3)]
+    for frame in (1, 2, 3):
+        for name in ("ViewLayer", "Second"):
+            assert json.loads((tmp_path / "gi" / f"Scene_{name}_{frame:04d}.json").read_text())["frame"] == frame

@@ -71,18 +71,18 @@ def resolve_request(view_layer, layers=None, settings=None) -> tuple[list[str], 
     return names, validate(dict(settings), GRAPH.passes)
 
 
-def write_frame(arrays, names, settings, path: Path, scene, view_layer, frame: int, extraction_seconds: float,
-                evaluation: str) -> dict:
+def write_frame(arrays, names, settings, path: Path, scene, view_layer, frame: int,
+                extraction_seconds: float) -> dict:
     """Render ``names`` of ``arrays`` and write the frame's EXR and JSON report.
 
     The one place frames are written, for the API, the operators and the render
-    integration alike. ``evaluation`` records how the scene was evaluated (``render``:
-    a render-mode depsgraph; ``viewport``: inside a render, where Blender hands out no
-    second render evaluation).
+    integration alike. The arrays always come from a render-mode evaluation
+    (``extract``), the geometry Cycles renders; the report says so
+    (``"evaluation": "render"``).
     """
     result = render_layers(arrays, names, settings)
     report = {**result.report, "extraction_seconds": extraction_seconds, "frame": frame,
-              "scene_name": scene.name, "view_layer": view_layer.name, "evaluation": evaluation,
+              "scene_name": scene.name, "view_layer": view_layer.name, "evaluation": "render",
               "exr": str(path)}
     channels = exr.layer_channels(result.layers, result.specs, arrays.view_layer)
     exr.check_output_path(path)
@@ -115,7 +115,7 @@ class FrameJob:
         arrays = extract(self.scene, self.view_layer)
         path = frame_path(self.folder, self.scene, self.view_layer, frame)
         return write_frame(arrays, self.names, self.settings, path, self.scene, self.view_layer, frame,
-                           time.perf_counter() - t0, "render")
+                           time.perf_counter() - t0)
 
 
 def prepare(scene=None, view_layer=None, frames: Iterable[int] | None = None, directory=None,

@@ -2,8 +2,9 @@
 
 The scene is evaluated *for rendering*: extraction runs inside the ``render`` callback
 of a small RenderEngine, which is how Blender hands out a render-mode depsgraph
-(render subdivision levels, ``hide_render``, render-only modifiers), the depsgraph
-Cycles sees. ``depsgraph.object_instances`` brings collection instances,
+(render subdivision levels, ``hide_render``, render-only modifiers, particle render
+amounts, geometry nodes' Is Viewport), the depsgraph Cycles sees, also from inside a
+render (``evaluate``). ``depsgraph.object_instances`` brings collection instances,
 geometry-node instances and particles. Arrays come out through ``foreach_get`` into
 preallocated numpy buffers; the only Python loop is over instances, never vertices.
 """
@@ -189,16 +190,17 @@ class _Request:
 
 
 class ExtractionEngine(bpy.types.RenderEngine):
-    """A render engine that renders nothing: it exists to receive the render depsgraph."""
+    """A render engine that renders nothing: it exists to receive the render depsgraph
+    of each view layer it is asked for (``requests``, by view layer name)."""
 
     bl_idname = "GI_LAYERS_EXTRACT"
     bl_label = "GI Layers (scene extraction)"
     bl_use_postprocess = False
     bl_use_preview = False
-    request: _Request | None = None
+    requests: dict[str, _Request] = {}
 
     def render(self, depsgraph):
-        request = ExtractionEngine.request
+        request = ExtractionEngine.requests.get(depsgraph.view_layer.name)
         if request is None:
             return
         try:
@@ -206,7 +208,7 @@ class ExtractionEngine(bpy.types.RenderEngine):
             add_lights_and_shading(depsgraph, request.result)
             if request.visit is not None:
                 request.visit(depsgraph)
-        except BaseException as exc:  # re-raised in extract() outside Blender's render job
+        except BaseException as exc:  # re-raised in evaluate() outside Blender's render job
             request.error = exc
 
 
@@ -224,8 +226,69 @@ def unregister() -> None:
     atexit.unregister(unregister)
 
 
+EVALUATION_COPY = "gi_layers_evaluation_copy"  # custom property marking evaluate()'s throwaway copies
+
+
+def is_extraction(scene) -> bool:
+    """Whether ``scene`` is a throwaway copy an extraction renders (render handlers see
+    its render too, and must leave it alone)."""
+    return scene.render.engine == ExtractionEngine.bl_idname
+
+
+def remove_evaluation_copies() -> None:
+    """Remove the copies ``evaluate`` left for after a render (none outside one)."""
+    for copy in [s for s in bpy.data.scenes if s.get(EVALUATION_COPY)]:
+        bpy.data.scenes.remove(copy)
+
+
+def evaluate(scene, requests: list[_Request], inside_render: bool = False) -> None:
+    """Evaluate ``scene`` for rendering, once, for every view layer named in
+    ``requests``, filling each request's ``result`` (or raising its error).
+
+    Blender hands out a render-mode depsgraph only to a render engine, so the scene is
+    rendered with ``ExtractionEngine``. What is rendered is a throwaway copy of the
+    scene: it shares the objects, collections, world and camera, and copies the frame
+    and subframe, render settings and view layers (their collection exclusions included). Rendering
+    a copy leaves the user's scene untouched, and it works inside a render of that
+    scene (F12, ``-f``, ``-a``), where Blender's render of the scene itself is in use:
+    a second render of the same scene would take over its render settings, a render
+    of another scene does not. Only the requested view layers are enabled in the copy,
+    so each is evaluated once and no other is.
+
+    ``inside_render``: called during a render of ``scene``. The copy then stays until
+    that render ends (``remove_evaluation_copies``, from the render integration's
+    handlers): removing a scene while Blender goes on rendering another crashes Blender
+    5.3 (measured with the sequencer off, on the next frame of an animation).
+    """
+    register()
+    wanted = {r.view_layer: r for r in requests}
+    copy = scene.copy()
+    copy[EVALUATION_COPY] = True
+    try:
+        copy.render.engine = ExtractionEngine.bl_idname
+        for view_layer in copy.view_layers:
+            view_layer.use = view_layer.name in wanted
+        copy.render.use_single_layer = False
+        ExtractionEngine.requests = wanted
+        try:
+            bpy.ops.render.render(scene=copy.name)
+        except RuntimeError as exc:
+            raise GILayersError(f"Blender could not evaluate scene {scene.name!r}: {exc}") from exc
+        finally:
+            ExtractionEngine.requests = {}
+    finally:
+        if not inside_render:
+            bpy.data.scenes.remove(copy)
+    for request in requests:
+        if request.error is not None:
+            raise request.error
+        if request.result is None:
+            raise GILayersError(f"Blender did not evaluate view layer {request.view_layer!r} of scene {scene.name!r}")
+
+
 def extract(scene=None, view_layer=None, camera: Camera | None = None, visit=None) -> SceneArrays:
-    """Scene arrays of ``scene`` (default: the context's) at its current frame.
+    """Scene arrays of ``scene`` (default: the context's) at its current frame, as
+    Blender renders it (``evaluate``).
 
     ``camera``: a view frame to use instead of the scene's camera (bakes, which need
     none); ``visit(depsgraph)``: called on the same render-mode evaluation, so extra
@@ -233,27 +296,20 @@ def extract(scene=None, view_layer=None, camera: Camera | None = None, visit=Non
     scene = scene or bpy.context.scene
     if view_layer is None:
         view_layer = bpy.context.view_layer if scene == bpy.context.scene else scene.view_layers[0]
+    return extract_view_layers(scene, [view_layer], camera, visit)[view_layer.name]
+
+
+def extract_view_layers(scene, view_layers, camera: Camera | None = None, visit=None,
+                        inside_render: bool = False) -> dict[str, SceneArrays]:
+    """Scene arrays of each of ``view_layers`` from one render-mode evaluation of the
+    scene at its current frame, by view layer name (``evaluate``)."""
     if camera is None:
         if scene.camera is None:
             raise SceneError(f"scene {scene.name!r} has no active camera")
         camera_from_scene(scene, scene.camera)  # refuse a panoramic camera before evaluating anything
-    register()
-    request = _Request(view_layer=view_layer.name, camera=camera, visit=visit)
-    previous_engine = scene.render.engine
-    ExtractionEngine.request = request
-    try:
-        scene.render.engine = ExtractionEngine.bl_idname
-        bpy.ops.render.render(scene=scene.name, layer=view_layer.name)
-    except RuntimeError as exc:
-        raise GILayersError(f"Blender could not evaluate scene {scene.name!r}: {exc}") from exc
-    finally:
-        ExtractionEngine.request = None
-        scene.render.engine = previous_engine
-    if request.error is not None:
-        raise request.error
-    if request.result is None:
-        raise GILayersError(f"Blender did not evaluate view layer {view_layer.name!r} (is it disabled for rendering?)")
-    return request.result
+    requests = [_Request(view_layer=vl.name, camera=camera, visit=visit) for vl in view_layers]
+    evaluate(scene, requests, inside_render)
+    return {r.view_layer: r.result for r in requests}
 
 
 # -- lights, materials and world (for the ray-traced shadow and reflection layers) -------

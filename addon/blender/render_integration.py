@@ -6,12 +6,12 @@ How it works, and why:
   ``blender -b -f N`` / ``-a``), after Blender has moved the scene to the frame and
   before the compositor runs. For each view layer with GI Layers enabled it evaluates
   the scene at that frame, renders the layers and writes the frame's multilayer EXR.
-- Inside a render Blender refuses a second render (``extract``'s way of getting a
-  render-mode depsgraph), so the frame is evaluated through the view layer's own
-  depsgraph after ``scene.frame_set``: animated objects, cameras and deformations are
-  per frame, but modifiers evaluate at their viewport settings and objects follow
-  viewport visibility. The report says ``"evaluation": "viewport"``. Scripts that need
-  render-mode evaluation render the layers outside a render first (``api``).
+- The layers are of the geometry Blender renders: render modifier levels, render
+  visibility, particle and instance render amounts, geometry nodes' Is Viewport. The
+  handler evaluates the frame for rendering through ``extract.evaluate``, which renders
+  a throwaway copy of the scene with the extraction engine: Blender lets a render of
+  another scene run inside a render, and the copy shares the scene's objects at the
+  same frame. All enabled view layers come from that one evaluation per frame.
 - The compositor gets the layers through a node group "GI Layers <view layer>" (an
   Image node reading the frame's EXR, its sockets wired to the group's outputs: ``AO``
   for the chosen method and one per layer by its EXR pass name). The handler points
@@ -33,7 +33,7 @@ from bpy.app.handlers import persistent
 
 from ..core.errors import GILayersError
 from . import api, properties
-from .extract import ExtractionEngine, arrays_from_depsgraph
+from .extract import extract_view_layers, is_extraction, remove_evaluation_copies
 
 GROUP_PREFIX = "GI Layers"
 AO_SOCKET = "AO"
@@ -48,20 +48,6 @@ def enabled_view_layers(scene):
     return [vl for vl in scene.view_layers if vl.use and vl.gi_layers.enabled]
 
 
-def compute_in_render(scene, view_layer, frame: int) -> dict:
-    """The layers of ``frame`` during a render; the scene is already at the frame."""
-    names, settings = properties.request(view_layer.gi_layers)
-    folder = api.output_directory(scene, view_layer)
-    folder.mkdir(parents=True, exist_ok=True)
-    depsgraph = view_layer.depsgraph
-    t0 = time.perf_counter()
-    arrays = arrays_from_depsgraph(depsgraph, view_layer.name)
-    report = api.write_frame(arrays, names, settings, api.frame_path(folder, scene, view_layer, frame), scene,
-                             view_layer, frame, time.perf_counter() - t0, "viewport")
-    update_group(view_layer, report)
-    return report
-
-
 @persistent
 def render_pre(scene, _depsgraph=None) -> None:
     """Before each rendered frame: the layers of every enabled view layer, written and
@@ -71,29 +57,70 @@ def render_pre(scene, _depsgraph=None) -> None:
     printed and the node's image is pointed at the frame's (unwritten) file, so the
     composite shows a missing image instead of silently reusing the previous frame's.
     """
-    if scene.render.engine == ExtractionEngine.bl_idname:
-        return  # extract()'s own evaluation render, not a user's render
+    if is_extraction(scene):
+        return  # an extraction's own evaluation render, not a user's render
     layers = enabled_view_layers(scene)
     if not layers:
         return
-    for view_layer in layers:
-        view_layer.depsgraph  # exists, so frame_set evaluates it at the frame
-    # Blender set the frame without evaluating the view layers' depsgraphs at it.
-    scene.frame_set(scene.frame_current, subframe=scene.frame_subframe)
     frame = scene.frame_current
+    t0 = time.perf_counter()
+    try:
+        arrays = extract_view_layers(scene, layers, inside_render=True)
+    except BaseException as exc:
+        _fail(scene, layers, frame, exc)
+        return
+    extraction_seconds = time.perf_counter() - t0
     for view_layer in layers:
-        t0 = time.perf_counter()
+        t1 = time.perf_counter()
         try:
-            report = compute_in_render(scene, view_layer, frame)
+            report = compute_frame(scene, view_layer, frame, arrays[view_layer.name], extraction_seconds)
         except BaseException as exc:
-            _point_at_missing(scene, view_layer, frame)
-            print(f"GI Layers: error: view layer {view_layer.name!r}, frame {frame}: {exc}", file=sys.stderr, flush=True)
-            if isinstance(exc, GILayersError):
-                continue
-            raise
+            _fail(scene, [view_layer], frame, exc)
+            continue
         if bpy.app.background:
             print(f"GI Layers: frame {frame} {view_layer.name}: {', '.join(report['layers'])} "
-                  f"in {time.perf_counter() - t0:.2f} s", flush=True)
+                  f"in {time.perf_counter() - t1 + extraction_seconds:.2f} s", flush=True)
+
+
+@persistent
+def render_end(scene, _depsgraph=None) -> None:
+    """A user's render finished or was cancelled: its evaluation copies go."""
+    if not is_extraction(scene):
+        remove_evaluation_copies()
+
+
+@persistent
+def save_pre(_filepath=None, _depsgraph=None) -> None:
+    """No evaluation copy is ever saved into a .blend (one left by a render that
+    ended without its handlers running), unless a render still needs it."""
+    if not bpy.app.is_job_running("RENDER"):
+        remove_evaluation_copies()
+
+
+HANDLERS = (("render_pre", render_pre), ("render_complete", render_end), ("render_cancel", render_end),
+            ("save_pre", save_pre))
+
+
+def compute_frame(scene, view_layer, frame: int, arrays, extraction_seconds: float) -> dict:
+    """Render and write the view layer's layers of ``frame`` and point its compositor
+    group at them."""
+    names, settings = properties.request(view_layer.gi_layers)
+    folder = api.output_directory(scene, view_layer)
+    folder.mkdir(parents=True, exist_ok=True)
+    report = api.write_frame(arrays, names, settings, api.frame_path(folder, scene, view_layer, frame), scene,
+                             view_layer, frame, extraction_seconds)
+    update_group(view_layer, report)
+    return report
+
+
+def _fail(scene, view_layers, frame: int, exc: BaseException) -> None:
+    """Report a frame's failure for ``view_layers``; anything but a GI Layers error
+    (a bug, an interrupt) goes on up."""
+    for view_layer in view_layers:
+        _point_at_missing(scene, view_layer, frame)
+        print(f"GI Layers: error: view layer {view_layer.name!r}, frame {frame}: {exc}", file=sys.stderr, flush=True)
+    if not isinstance(exc, GILayersError):
+        raise exc
 
 
 def _point_at_missing(scene, view_layer, frame: int) -> None:
@@ -278,10 +305,14 @@ def _mix_output(mix):
 
 
 def register() -> None:
-    if render_pre not in bpy.app.handlers.render_pre:
-        bpy.app.handlers.render_pre.append(render_pre)
+    for event, handler in HANDLERS:
+        handlers = getattr(bpy.app.handlers, event)
+        if handler not in handlers:
+            handlers.append(handler)
 
 
 def unregister() -> None:
-    while render_pre in bpy.app.handlers.render_pre:
-        bpy.app.handlers.render_pre.remove(render_pre)
+    for event, handler in HANDLERS:
+        handlers = getattr(bpy.app.handlers, event)
+        while handler in handlers:
+            handlers.remove(handler)

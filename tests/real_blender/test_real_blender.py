@@ -27,6 +27,7 @@ import numpy as np
 import pytest
 
 from addon.core import exr
+from addon.core.compare import gbuffer_agreement, silhouettes
 
 ROOT = Path(__file__).resolve().parents[2]
 WORK = ROOT / "build" / "real-blender"
@@ -87,6 +88,56 @@ def test_background_animation_composites_the_frames_ao(shot):
             np.testing.assert_allclose(composited[c], image[c] * (1 - alpha + alpha * ao), rtol=1e-5, atol=1e-6)
         assert previous is None or not np.array_equal(previous, ao)  # the camera moved
         previous = ao
+
+
+@pytest.fixture(scope="module")
+def render_mode_shot():
+    """The shot of tests/render_mode_scene.py: rendered geometry unlike the viewport's
+    (render levels, visibility, particle amounts, Is Viewport), Cycles' Depth pass on."""
+    folder = WORK / "render_mode"
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True)
+    blender("--python", seen(Path(__file__).with_name("render_mode_shot.py")), "--", ADDON, seen(folder / "shot.blend"))
+    return folder
+
+
+def assert_layers_are_of_the_rendered_geometry(folder, rendered):
+    """GI Layers' depth of the render is Cycles' Depth pass of the same render (the EXR
+    ``rendered``), to float rounding, and its report counts the rendered instances."""
+    theirs = exr.read_channels(rendered)["ViewLayer.Depth.Z"][..., None]
+    ours = exr.read_channels(folder / "gilayers" / "Scene_ViewLayer_0001.exr")["ViewLayer.Depth.Z"][..., None]
+    normals = np.ones(ours.shape[:2] + (3,), np.float32)  # depth alone is compared
+    agreement = gbuffer_agreement({"depth": ours, "normal": normals}, {"depth": theirs, "normal": normals})
+    assert agreement["coverage_differs_off_silhouette"] == 0, agreement
+    assert agreement["depth_rel_median"] < 1e-6 and agreement["depth_rel_p99"] < 1e-4, agreement
+    inner = ~silhouettes(theirs[..., 0])  # every pixel off the silhouettes, not just 99 %
+    assert np.max(np.abs(ours - theirs)[..., 0][inner] / theirs[..., 0][inner]) < 1e-4
+    report = json.loads((folder / "gilayers" / "Scene_ViewLayer_0001.json").read_text())
+    assert report["evaluation"] == "render" and report["scene"]["instances"] == 30, report["scene"]
+
+
+def test_a_frame_render_hands_over_layers_of_the_rendered_geometry(render_mode_shot):
+    for old in ("render", "gilayers"):
+        shutil.rmtree(render_mode_shot / old, ignore_errors=True)
+    run = blender(seen(render_mode_shot / "shot.blend"), "-f", "1")
+    assert "GI Layers: frame 1 ViewLayer: depth" in run.stdout
+    assert_layers_are_of_the_rendered_geometry(render_mode_shot, render_mode_shot / "render" / "f_0001.exr")
+
+
+def test_f12_in_the_window_hands_over_layers_of_the_rendered_geometry(render_mode_shot):
+    if not XVFB:
+        pytest.skip("xvfb-run is not installed where Blender runs (apt-get install xvfb)")
+    for old in ("render", "gilayers"):
+        shutil.rmtree(render_mode_shot / old, ignore_errors=True)
+    out = render_mode_shot / "f12.json"
+    blender(seen(render_mode_shot / "shot.blend"), "--python", seen(Path(__file__).with_name("gui_render_check.py")),
+            "--", seen(out), gui=True)
+    result = json.loads(out.read_text())
+    assert "error" not in result, result["error"]
+    assert result["invoke"] == ["RUNNING_MODAL"] and "Scene" in result["ended"], result
+    assert result["scenes_after"] == ["Scene"]  # the evaluation's copy of the scene is gone
+    assert result["image"] == f"{REPO}/{(render_mode_shot / 'render' / 'f_.exr').relative_to(ROOT)}", result
+    assert_layers_are_of_the_rendered_geometry(render_mode_shot, render_mode_shot / "render" / "f_.exr")
 
 
 def test_scripting_api_from_python_expr_without_ui(shot):
