@@ -277,3 +277,16 @@ def test_each_rendered_frame_is_evaluated_once_for_all_view_layers(registered, t
     for frame in (1, 2, 3):
         for name in ("ViewLayer", "Second"):
             assert json.loads((tmp_path / "gi" / f"Scene_{name}_{frame:04d}.json").read_text())["frame"] == frame
+
+
+def test_an_evaluation_copy_left_by_a_render_is_never_saved(registered, tmp_path):
+    # A render that ended without its end handlers running would leave its copy of the
+    # scene behind; saving the file removes it first.
+    scene, _ = _scene(tmp_path)
+    request = extract._Request(view_layer=scene.view_layers[0].name)
+    extract.evaluate(scene, [request], inside_render=True)
+    assert request.result is not None and len(bpy.data.scenes) == 2
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "saved.blend"), copy=True)
+    assert [s.name for s in bpy.data.scenes] == ["Scene"]
+    with bpy.data.libraries.load(str(tmp_path / "saved.blend")) as (data_from, _):
+        assert data_from.scenes == ["Scene"]
