@@ -227,11 +227,8 @@ def test_multiply_ao_composites_image_times_ao(registered, tmp_path):
         np.testing.assert_allclose(composited[c], rendered[c] * (1 - alpha + alpha * ao), rtol=1e-5, atol=1e-6)
 
 
-def test_a_renders_layers_are_of_the_geometry_blender_renders(registered, tmp_path):
-    # Render levels, render visibility, particle render amounts and Is Viewport all
-    # differ from the viewport here (render_mode_scene): the depth GI Layers hands to
-    # the compositor during an F12 render must be Cycles' Depth pass of that render.
-    scene = render_mode_scene.build(scenes.empty_file())
+def _render_depths(scene, tmp_path):
+    """F12 with GI Layers' depth enabled: (ours, Cycles' Depth pass) of that render."""
     view_layer = scene.view_layers[0]
     settings = view_layer.gi_layers
     settings.enabled, settings.use_ao, settings.layer_depth = True, False, True
@@ -240,19 +237,47 @@ def test_a_renders_layers_are_of_the_geometry_blender_renders(registered, tmp_pa
     scene.render.filepath = str(tmp_path / "cycles.exr")
     bpy.ops.render.render(write_still=True)
     theirs = exr.read_channels(tmp_path / "cycles.exr")[f"{view_layer.name}.Depth.Z"][..., None]
-    ours = exr.read_channels(tmp_path / "gi" / "Scene_ViewLayer_0001.exr")[f"{view_layer.name}.Depth.Z"][..., None]
+    path = tmp_path / "gi" / f"Scene_ViewLayer_{scene.frame_current:04d}.exr"
+    ours = exr.read_channels(path)[f"{view_layer.name}.Depth.Z"][..., None]
+    return ours, theirs
+
+
+def _assert_same_depth(ours, theirs):
+    """Both rasterize the same float32 triangles at pixel centres: equal coverage off
+    silhouettes, depth equal to float rounding."""
     normals = np.ones(ours.shape[:2] + (3,), np.float32)  # depth alone is compared
     agreement = gbuffer_agreement({"depth": ours, "normal": normals}, {"depth": theirs, "normal": normals})
     assert agreement["covered"] > 0.3 * agreement["pixels"]
     assert agreement["coverage_differs_off_silhouette"] == 0, agreement
-    # Both rasterize the same float32 triangles at the pixel centre: float rounding only.
     assert agreement["depth_rel_median"] < 1e-6 and agreement["depth_rel_p99"] < 1e-4, agreement
     inner = ~silhouettes(theirs[..., 0])  # every pixel off the silhouettes, not just 99 %
     assert np.max(np.abs(ours - theirs)[..., 0][inner] / theirs[..., 0][inner]) < 1e-4
+
+
+def test_a_renders_layers_are_of_the_geometry_blender_renders(registered, tmp_path):
+    # Render levels, render visibility, particle render amounts and Is Viewport all
+    # differ from the viewport here (render_mode_scene): the depth GI Layers hands to
+    # the compositor during an F12 render must be Cycles' Depth pass of that render.
+    scene = render_mode_scene.build(scenes.empty_file())
+    _assert_same_depth(*_render_depths(scene, tmp_path))
     report = json.loads((tmp_path / "gi" / "Scene_ViewLayer_0001.json").read_text())
     rendered = 2 + 768 + 12 + 12 + 2 + 12 * (render_mode_scene.PARTICLES + 1)  # RenderHidden left out
     assert report["evaluation"] == "render" and report["scene"]["triangles"] == rendered, report["scene"]
     assert [s.name for s in bpy.data.scenes] == ["Scene"] and scene.render.engine == "CYCLES"
+
+
+def test_a_renders_layers_show_rigid_bodies_where_the_simulation_has_them(registered, tmp_path):
+    scene, _ = _scene(tmp_path)
+    box = bpy.data.objects["Box"]
+    box.location.z, box.rotation_euler = 2.5, (0.4, 0.3, 0.0)
+    for ob, kind in ((box, "ACTIVE"), (bpy.data.objects["Floor"], "PASSIVE")):
+        bpy.context.view_layer.objects.active = ob
+        bpy.ops.rigidbody.object_add(type=kind)
+    for frame in range(1, 25):  # played as a user would, filling the simulation's cache
+        scene.frame_set(frame)
+    ours, theirs = _render_depths(scene, tmp_path)
+    _assert_same_depth(ours, theirs)
+    assert abs(box.evaluated_get(bpy.context.evaluated_depsgraph_get()).matrix_world.translation.z - 2.5) > 0.5
 
 
 def test_each_rendered_frame_is_evaluated_once_for_all_view_layers(registered, tmp_path, monkeypatch):

@@ -12,6 +12,7 @@ preallocated numpy buffers; the only Python loop is over instances, never vertic
 from __future__ import annotations
 
 import atexit
+from collections import Counter
 from dataclasses import dataclass
 
 import bpy
@@ -284,6 +285,33 @@ def evaluate(scene, requests: list[_Request], inside_render: bool = False) -> No
             raise request.error
         if request.result is None:
             raise GILayersError(f"Blender did not evaluate view layer {request.view_layer!r} of scene {scene.name!r}")
+    _place_rigid_bodies(scene, requests)
+
+
+def _place_rigid_bodies(scene, requests: list[_Request]) -> None:
+    """Rigid bodies where the scene's simulation has them at the frame.
+
+    The Rigid Body World and its cache belong to the scene, and its copy starts with an
+    empty cache, so there rigid bodies stay at their rest transforms. Their transforms
+    come from the scene's own view layer evaluation at the frame instead, which reads
+    the same cache a render of the scene reads.
+    """
+    world = scene.rigidbody_world
+    if world is None or not world.enabled or world.collection is None:
+        return
+    bodies = {ob.name for ob in world.collection.all_objects if ob.rigid_body is not None}
+    if not bodies:
+        return
+    scene.frame_set(scene.frame_current, subframe=scene.frame_subframe)  # the view layers at the frame
+    for request in requests:
+        arrays = request.result
+        depsgraph = scene.view_layers[request.view_layer].depsgraph
+        to_camera = arrays.camera.world_to_camera()
+        count = Counter(arrays.instance_names)
+        for i, name in enumerate(arrays.instance_names):
+            if name in bodies and count[name] == 1:  # the object itself, not an instance of it
+                world_matrix = np.array(bpy.data.objects[name].evaluated_get(depsgraph).matrix_world, np.float64)
+                arrays.instance_to_camera[i] = to_camera @ world_matrix
 
 
 def extract(scene=None, view_layer=None, camera: Camera | None = None, visit=None) -> SceneArrays:
