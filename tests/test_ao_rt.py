@@ -1,16 +1,17 @@
 """``ao_rt`` against Cycles' AO pass, pixel by pixel, and what makes it trustworthy.
 
 The comparison is a statistical test, the way renderers test themselves (Mitsuba 3's
-render tests compare against references with a variance-aware test rather than a
-fixed tolerance). Each side is rendered twice with different seeds; the spread of
-the two halves estimates each pixel's noise, so neither renderer's sampler needs to
-be modelled (both stratify: their variance is far below the binomial bound). With
-D = ours - Cycles per pixel:
+render tests: a per-pixel z-test at a significance level corrected for the number of
+pixels; ``tests/ztest.py``). Each side is rendered twice with different seeds; the
+spread of the two halves estimates each pixel's noise, so neither renderer's sampler
+needs to be modelled (both stratify: their variance is far below the binomial bound).
+With D = ours - Cycles per pixel:
 - the mean of D (the bias) must lie within 4 standard errors of 0, and below 0.003;
 - mean(D^2) / mean(expected D^2) must be close to 1: a per-pixel bias anywhere (an
   edge, a terminator, a thin plate) adds to the numerator even where it cancels in
   the mean;
-- pixels with |z| > 5, z from the locally pooled variance, must be rare.
+- pixels with |z| beyond the Sidak-corrected threshold (4.2 to 4.9 for these frames),
+  z from the locally pooled variance, must be rare (0.3 %).
 """
 
 import numpy as np
@@ -22,19 +23,11 @@ from addon.core.compare import dilate, silhouettes
 from addon.core.errors import GILayersError
 from addon.core.render import render_layers
 from addon.core.scene import build_mesh
+import ztest
 from synthetic import box, quad, rotation_x, scene_of, translation
 
 RESOLUTION = (128, 72)
 SAMPLES = 256  # per half: each side is the mean of two renders
-
-
-def box_filter(values: np.ndarray, radius: int) -> np.ndarray:
-    padded = np.pad(values, radius, mode="edge")
-    out = np.zeros_like(values)
-    for dy in range(2 * radius + 1):
-        for dx in range(2 * radius + 1):
-            out += padded[dy:dy + values.shape[0], dx:dx + values.shape[1]]
-    return out / (2 * radius + 1) ** 2
 
 
 def render_halves(scene, samples=SAMPLES):
@@ -50,19 +43,11 @@ def render_halves(scene, samples=SAMPLES):
 
 
 def assert_agrees_within_noise(name, ours, theirs, keep, min_pixels=300):
-    d = (ours[0] + ours[1]) / 2 - (theirs[0] + theirs[1]) / 2
-    expected = ((ours[0] - ours[1]) ** 2 + (theirs[0] - theirs[1]) ** 2) / 4  # Var(D) per pixel, unbiased
-    n = int(keep.sum())
-    assert n > min_pixels, f"{name}: too few comparable pixels ({n})"
+    d, expected = ztest.from_halves(ours, theirs)
+    ztest.assert_agrees(name, d[keep], expected[keep], z_variance=ztest.pooled(expected, keep)[keep],
+                        bias_se=4.0, bias_floor=1e-4, ratio_max=1.35, outlier_share=0.003, min_pixels=min_pixels)
     bias = float(d[keep].mean())
-    standard_error = float(np.sqrt(expected[keep].sum()) / n)
-    assert abs(bias) <= 4 * standard_error + 1e-4, f"{name}: bias {bias:+.5f}, standard error {standard_error:.5f}"
     assert abs(bias) <= 0.003, f"{name}: bias {bias:+.5f}"
-    ratio = float((d[keep] ** 2).mean() / max(expected[keep].mean(), 1e-12))
-    assert ratio < 1.35, f"{name}: mean D^2 is {ratio:.2f} x what the noise explains"
-    pooled = box_filter(np.where(keep, expected, 0.0), 2) / np.maximum(box_filter(keep.astype(float), 2), 1e-9)
-    z = d[keep] / np.sqrt(pooled[keep] + 1e-7)
-    assert np.mean(np.abs(z) > 5) < 0.003, f"{name}: {np.mean(np.abs(z) > 5):.4f} of pixels with |z| > 5"
 
 
 @pytest.fixture(scope="module", params=scenes.AO_SCENES)

@@ -18,6 +18,7 @@ import pytest
 from addon.core import bake as core_bake
 from addon.core.bake import BakeError
 from addon.core.scene import SceneArrays, build_mesh
+from tests import ztest
 from tests.synthetic import planar_quad
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -278,11 +279,17 @@ def cycles_cached(builder, name, size, samples, margin=0, margin_type="EXTEND", 
     return ao, mask
 
 
+def noise_variance(ours, theirs, samples):
+    """Variance of the difference of two independent n-ray estimates, bounded from above
+    by the binomial 2 p (1 - p) / n (p kept off 0 and 1, where a few rays decide)."""
+    p = np.clip(0.5 * (ours + theirs), 0.02, 0.98)
+    return 2 * p * (1 - p) / samples
+
+
 def compare(ours, kind, theirs, mask, samples):
     both = (kind == 1) & mask
     d = (ours - theirs)[both]
-    p = np.clip(0.5 * (ours + theirs)[both], 0.02, 0.98)
-    z = d / np.sqrt(2 * p * (1 - p) / samples)
+    z = d / np.sqrt(noise_variance(ours, theirs, samples)[both])
     return d, z
 
 
@@ -309,9 +316,7 @@ def test_uv_bake_matches_cycles(case):
     kind = result.kind
     # Same texels (Blender's conservative rule), allowing a hair of float rounding.
     assert np.count_nonzero((kind > 0) != mask) <= max(2, 0.002 * mask.sum())
-    d, z = compare(result.ao, kind, theirs, mask, samples)
-    assert d.size > 50
-    assert abs(z.mean()) < 4.5 / np.sqrt(z.size) + 0.05, f"bias {d.mean():.4f}"
+    both = (kind == 1) & mask
     # Outliers sit where AO jumps inside a texel (an object crossing the ground, a
     # contact edge) and on the border texels of islands a few texels wide, where
     # which point of the face Cycles samples for a texel whose centre lies outside it
@@ -319,7 +324,15 @@ def test_uv_bake_matches_cycles(case):
     # Blender 4.5 (to 5.1) spreads a texel's samples over half a texel (RASTER_RULES); with a
     # whole-texel footprint 1.5% of the scan's texels were beyond 4.5 sigma of its bake.
     limit = 0.05 if case == "small_islands" else 0.005
-    assert np.mean(np.abs(z) > 4.5) < limit
+    # The variance is the binomial bound, 5 to 16 times both stratified samplers' here:
+    # the mean of z^2 stays below 1 for a correct bake, except on islands a few texels
+    # wide, where the approximate border texels are a large share of all.
+    agreement = ztest.assert_agrees(case, (result.ao - theirs)[both], noise_variance(result.ao, theirs, samples)[both],
+                                    bias_se=4.5, mean_z2_max=None if case == "small_islands" else 1.0,
+                                    outlier_share=limit)
+    # Over more than ~1500 texels the corrected threshold lies above 4.5: the share
+    # beyond 4.5 is held to the same limit.
+    assert agreement.beyond(4.5) <= limit, agreement
 
 
 def test_margins_fill_like_cycles():

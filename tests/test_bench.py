@@ -56,8 +56,16 @@ def test_bench_measures_every_ao_method_and_peer_and_rerenders_its_tables(tmp_pa
         assert points and (set(points) == set(PRESET_NAMES) or all(p.endswith(("ray", "rays")) for p in points))
     assert {("cycles", "1 spp"), ("cycles", "2 spp")} <= measured
     for r in report["rows"]:
-        assert r["pixels"] > 0 and 0 <= r["mae"] <= 1 and r["rmse"] >= r["rmse_vs_truth"] >= 0
+        assert r["pixels"] > 0
         assert r["frame_s"] > 0 and (r["method"] == "cycles" or abs(sum(r["passes_s"].values()) - r["frame_s"]) < 0.5)
+    # The reference is the mean of two 2-spp renders, its noise variance half a 2-spp
+    # render's; Cycles' own 2-spp peer has a whole one: its RMSE^2 is 1.5 of them, the
+    # part left against the truth 1, so rmse_vs_truth / rmse = sqrt(2 / 3) = 0.82. Over
+    # the ~840 pixels compared the ratio scatters by 0.02 from seed to seed (measured
+    # over five peer seeds: 0.76 to 0.82); not subtracting the noise gives 1, subtracting
+    # a whole render's 0.58.
+    peer = next(r for r in report["rows"] if (r["method"], r["point"]) == ("cycles", "2 spp"))
+    assert abs(peer["rmse_vs_truth"] / peer["rmse"] - np.sqrt(2 / 3)) < 0.1, peer
     assert report["machine"]["cores"] >= 1 and report["resolution"] == [96, 54]
     tables = subprocess.run([sys.executable, ENTRY, "bench", "--tables-from", out / "bench.json"],
                             capture_output=True, text=True, timeout=300)

@@ -5,6 +5,7 @@ import numpy as np
 
 from addon.core.render import render_layers
 from addon.core.scene import InstanceShading, Light, Lights
+import ztest
 from synthetic import aligned_box, quad, rotation_x, scene_of, translation
 
 
@@ -58,8 +59,17 @@ def test_mirror_floor_shows_the_box_colour_where_its_reflection_hits_it_and_the_
     assert (check & mirrored).sum() > 30 and (check & ~mirrored).sum() > 300
     np.testing.assert_allclose(got[check & mirrored], np.broadcast_to(colour, got[check & mirrored].shape), atol=1e-6)
     np.testing.assert_allclose(got[check & ~mirrored], np.broadcast_to(world, got[check & ~mirrored].shape), atol=1e-6)
-    # The box is a mirror too: its top face reflects the world above it.
-    assert np.all(got[seen_box & ~edge].min(axis=0) >= 0)
+    # The box is a mirror too: its top face reflects the world above it, its front face
+    # (facing the camera, -y) the black floor in front of it.
+    _, t_box, _ = box_hit(o, d, box_lo, box_hi)
+    top = seen_box & (np.abs((o + d * t_box[..., None])[..., 2] - box_hi[2]) < 1e-9)
+    for axis in (0, 1):
+        change = np.diff(top.astype(int), axis=axis) != 0
+        edge |= np.pad(change, [(0, 1) if a == axis else (0, 0) for a in (0, 1)])
+        edge |= np.pad(change, [(1, 0) if a == axis else (0, 0) for a in (0, 1)])
+    assert (top & ~edge).sum() > 10 and (seen_box & ~top & ~edge).sum() > 10
+    np.testing.assert_allclose(got[top & ~edge], np.broadcast_to(world, got[top & ~edge].shape), atol=1e-6)
+    np.testing.assert_array_equal(got[seen_box & ~top & ~edge], 0.0)
 
 
 def slab_scene(ior, albedo, emission, lights=()):
@@ -93,7 +103,12 @@ def test_glass_slab_at_normal_incidence_matches_the_fresnel_series():
     p = R  # about the share of paths ending in the world
     sigma = np.sqrt(p * (1 - p) / (samples * got.shape[0])) * np.abs(c - world)
     assert np.all(np.abs(got.mean(axis=0) - expected) < 4 * sigma + 1e-4)
-    assert np.all(np.abs(got - expected).max(axis=0) < 1.0)
+    # Per pixel: the share of its paths that end in the world, p, is binomial at most
+    # (the sequence is stratified), so the pixel lies within the corrected threshold of
+    # sqrt(p (1 - p) / samples) x |floor - world| of the series.
+    p = (expected - c) / (world - c)
+    pixel_sigma = np.sqrt(p * (1 - p) / samples) * np.abs(c - world)
+    assert np.all(np.abs(got - expected) < ztest.threshold(got.size) * pixel_sigma)
 
 
 def test_glass_slab_over_a_sunlit_diffuse_floor():
@@ -109,10 +124,12 @@ def test_glass_slab_over_a_sunlit_diffuse_floor():
 
 
 def test_background_is_zero_and_samples_must_be_positive():
+    # Under a bright world: the glass at the centre shows it, the background is 0 all the same.
     scene = slab_scene(1.5, [0.5, 0.5, 0.5], [0, 0, 0])
+    scene.world_color = (0.2, 0.4, 0.8)
     scene.camera = type(scene.camera)(**{**scene.camera.__dict__, "ortho_scale": 200.0})
     got = reflection(scene, samples=1)
-    assert np.all(got[0, 0] == 0.0) and np.all(got[12, 12] >= 0.0)
+    assert np.all(got[0, 0] == 0.0) and np.all(got[12, 12] > 0.0)
     import pytest
     from addon.core.errors import GILayersError
 
@@ -194,15 +211,27 @@ def test_reflection_agrees_with_cycles_specular_passes():
     np.testing.assert_allclose(shading.albedo, 0.0, atol=1e-6)
     assert shading.glass_ior[names.index("Ball")] == np.float32(1.45) and shading.glass_ior[names.index("Red")] == 0
     np.testing.assert_allclose(arrays.world_color, (0.1, 0.2, 0.4), atol=1e-6)
-    ours = render_layers(arrays, ["reflection_rt", "depth"],
-                         {"reflection_rt.samples": CYCLES_SAMPLES, "reflection_rt.max_depth": 16, "reflection_rt.seed": 3})
-    got, depth = ours.layers["reflection_rt"], ours.layers["depth"][..., 0]
-    theirs, _ = reference.render_specular_reference(scene, scene.view_layers[0], CYCLES_SAMPLES, seed=5, bounces=16)
+    ours = [render_layers(arrays, ["reflection_rt", "depth"], {"reflection_rt.samples": CYCLES_SAMPLES,
+                                                                "reflection_rt.max_depth": 16, "reflection_rt.seed": seed})
+            for seed in (3, 4)]
+    got, depth = [o.layers["reflection_rt"] for o in ours], ours[0].layers["depth"][..., 0]
+    theirs = [reference.render_specular_reference(scene, scene.view_layers[0], CYCLES_SAMPLES, seed=seed, bounces=16)[0]
+              for seed in (5, 6)]
     covered = depth < 1e9
-    assert np.all(got[~covered] == 0)
-    d = (got - theirs)[covered]
-    bias, se = d.mean(axis=0), d.std(axis=0) / np.sqrt(d.shape[0])
-    assert np.all(np.abs(bias) < 4 * se + 1e-3), (bias, se)
-    assert np.all(np.abs(bias) < 0.01)
-    # Away from the glass (noisy) and from edges, the mirror is deterministic in both.
-    assert np.median(np.abs(d)) < 0.01
+    assert np.all(got[0][~covered] == 0)
+    d, variance = ztest.from_halves(got, theirs)
+    # Mirror paths that end on an emitter or the world are deterministic in both
+    # renderers (both seeds give the same value): there the two agree to float rounding,
+    # but for a few pixels (2 of ~1600 here, by under 0.01), so the 99th percentile is
+    # held to rounding.
+    mirror = covered & (got[0] == got[1]).all(axis=-1) & (theirs[0] == theirs[1]).all(axis=-1)
+    assert mirror.sum() > 0.5 * covered.sum()
+    assert np.percentile(np.abs(d[mirror]).max(axis=-1), 99) < 1e-5
+    # The mean per channel within 4 standard errors of each pixel's noise (the glass),
+    # plus 1e-3: where a reflected edge passes within Cycles' 0.01-pixel filter of a
+    # pixel centre, Cycles mixes both sides and our centre sample sees one, a difference
+    # of up to the edge's contrast (0.9) that no noise explains; a few such pixels in
+    # ~1800 move the mean by about 1e-3.
+    for c in range(3):
+        ztest.assert_unbiased(f"reflection_rt channel {c}", d[..., c][covered], variance[..., c][covered],
+                              bias_se=4.0, bias_floor=1e-3)

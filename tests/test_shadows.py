@@ -3,8 +3,10 @@ Cycles' own shadow fraction (Diffuse Direct with / without shadows)."""
 
 import numpy as np
 
+from addon.core.compare import dilate, silhouettes
 from addon.core.render import render_layers
 from addon.core.scene import Light, Lights
+import ztest
 from synthetic import aligned_box, quad, scene_of, translation
 
 SIDE = 8.0  # the ortho camera sees SIDE x SIDE units of the floor
@@ -81,14 +83,14 @@ def test_area_light_penumbra_follows_the_visible_part_of_the_light():
     floor = xs > 0  # x < 0 is the occluder's top (lit fully)
     width = a * h / (H - h)
     assert np.all(measured[xs < -0.01] == 1.0)
-    penumbra = floor & (xs < width / 2 + 0.2)
-    assert penumbra.sum() >= 6
-    # Noise of a stratified (scrambled Sobol) ratio estimate is far below the binomial bound used here.
+    # Noise of a stratified (scrambled Sobol) ratio estimate is far below the binomial
+    # bound used here; the threshold is corrected for the number of pixels tested.
     sigma = np.sqrt(np.maximum(expected * (1 - expected), 1e-4) / samples)
-    assert np.all(np.abs(measured[floor] - expected[floor]) < 4 * sigma[floor] + 0.01)
-    assert np.all(measured[floor & (xs > width / 2 + 0.1)] == 1.0)
-    half = np.interp(0.5, measured[floor], xs[floor])
-    assert abs(half - 0.0) < 64 / SIDE and abs(np.interp(0.5, expected[floor], xs[floor]) - half) < 0.1
+    assert np.all(np.abs(measured[floor] - expected[floor]) < ztest.threshold(int(floor.sum())) * sigma[floor] + 0.01)
+    # The penumbra ends where the whole light comes into view, x = w / 2 (pixel centres
+    # lie 1/16 unit either side): short of it part of the light is hidden, past it none.
+    assert np.all(measured[floor & (xs < width / 2)] < 1.0)
+    assert np.all(measured[floor & (xs > width / 2)] == 1.0)
 
 
 def test_point_light_outside_the_visible_box_still_casts_from_a_nearby_occluder():
@@ -152,7 +154,7 @@ def cycles_shadow_scene():
     from addon.blender import scenes
 
     scene = scenes.empty_file()
-    scenes.set_resolution(scene, 64, 48)
+    scenes.set_resolution(scene, 96, 72)  # enough pixels away from silhouettes
     scenes.link(scene, "Floor", scenes.grid_mesh("Floor", 1, 1, (8, 8)))
     scenes.primitive("cube", "Cube", size=1.0, location=(0.6, 0.4, 0.5), rotation=(0, 0, 0.4))
     scenes.primitive("uv_sphere", "Ball", smooth=True, radius=0.5, location=(-1.0, -0.4, 0.9), segments=16, ring_count=8)
@@ -176,23 +178,30 @@ def cycles_shadow_scene():
 
 
 def test_shadow_fraction_agrees_with_cycles():
+    """Two renders a side with different seeds estimate each pixel's noise; the
+    difference must be unbiased, explained by that noise (tests/ztest.py), and have no
+    more outliers beyond the corrected threshold than ao_rt's comparison allows."""
     from addon.blender import reference
     from addon.blender.extract import extract
 
     scene = cycles_shadow_scene()
     arrays = extract(scene)
     assert arrays.lights.count == 4 and arrays.lights.cast_shadow.tolist().count(True) == 3
-    ours = render_layers(arrays, ["shadow_rt", "depth"], {"shadow_rt.samples": CYCLES_SAMPLES, "shadow_rt.seed": 3})
-    v, depth = ours.layers["shadow_rt"][..., 0], ours.layers["depth"][..., 0]
-    theirs, _ = reference.render_shadow_reference(scene, scene.view_layers[0], CYCLES_SAMPLES, seed=5)
+    ours = [render_layers(arrays, ["shadow_rt", "depth"], {"shadow_rt.samples": CYCLES_SAMPLES, "shadow_rt.seed": seed})
+            for seed in (3, 4)]
+    v = [o.layers["shadow_rt"][..., 0] for o in ours]
+    depth = ours[0].layers["depth"][..., 0]
+    theirs = [reference.render_shadow_reference(scene, scene.view_layers[0], CYCLES_SAMPLES, seed=seed)[0]
+              for seed in (5, 6)]
     covered = depth < 1e9
-    assert np.all(v[~covered] == 0) and covered.sum() > 0.5 * covered.size
-    d = (v - theirs)[covered]
-    assert ((theirs[covered] > 0.05) & (theirs[covered] < 0.95)).mean() > 0.05, "the scene must have penumbrae"
-    assert (theirs[covered] < 0.9).mean() > 0.05, "and shadows"
-    bias, se = d.mean(), d.std() / np.sqrt(d.size)
-    # Pixels are independent samples of (ours - Cycles): their mean is the bias, its
-    # standard error their spread over sqrt(N); joint per-pixel noise bounds the MAE.
-    assert abs(bias) < 4 * se + 1e-3, (bias, se)
-    assert abs(bias) < 0.01
-    assert np.abs(d).mean() < 0.06
+    assert np.all(v[0][~covered] == 0) and covered.sum() > 0.5 * covered.size
+    # Silhouettes are left out as in ao_rt's comparison: there Cycles' pixel filter and
+    # our centre sample may see different surfaces.
+    keep = covered & ~dilate(silhouettes(depth), 1)
+    truth = (theirs[0] + theirs[1])[keep] / 2
+    assert ((truth > 0.05) & (truth < 0.95)).mean() > 0.05, "the scene must have penumbrae"
+    assert (truth < 0.9).mean() > 0.05, "and shadows"
+    d, variance = ztest.from_halves(v, theirs)
+    ztest.assert_agrees("shadow_rt", d[keep], variance[keep], z_variance=ztest.pooled(variance, keep)[keep],
+                        bias_se=4.0, bias_floor=1e-4, ratio_max=1.35, outlier_share=0.003, min_pixels=1000)
+    assert abs(d[keep].mean()) < 0.01 and np.abs(d[keep]).mean() < 0.06

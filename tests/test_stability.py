@@ -11,7 +11,10 @@ must be finite and in range, and differ from the twin's by no more than the laye
 *usual error*: twice what the twin itself changes when the camera moves by a third of
 a pixel (every screen-space method is that sensitive to where its pixels sample), plus
 a small floor. Layers are taken from ``GRAPH.layer_specs``, so a new layer is stressed
-without a change here.
+without a change here. The scenes have no lights and a black world, where
+``shadow_rt`` is 1 and ``reflection_rt`` 0 everywhere; every case but the 170 degree
+lens and the single pixel therefore has a *lit twin* too, with three shadow-casting
+lights (sun, area, point) and a grey-blue world, for those two layers.
 
 Bad input (NaN or infinite positions, an object with no polygons, no camera) goes
 through the CLI: exit status 2, a one-line message, nothing written.
@@ -25,6 +28,7 @@ there would take tens of seconds and the normal target alone is 1 GiB.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import os
@@ -39,8 +43,9 @@ from addon.core.compare import COVERED_BELOW, silhouettes
 from addon.core.graph import INPUTS
 from addon.core.passes import GRAPH
 from addon.core.render import render_layers
-from addon.core.scene import SceneArrays, build_mesh
+from addon.core.scene import Light, Lights, SceneArrays, build_mesh
 from synthetic import aligned_box, planar_quad, rotation_x, translation
+from synthetic_ao import render_raw
 
 LAYERS = list(GRAPH.layer_specs)
 SIZE = (96, 64)
@@ -69,10 +74,44 @@ def floor_and_box(unit=1.0):
     return [(floor, s), (box, s), (plate, s)]
 
 
-def stage(objects=None, offset=(0.0, 0.0, 0.0), unit=1.0, clip=(0.01, 100.0), **camera):
+def stage_lights():
+    """World-space lights over the floor and box, all casting soft shadows and under the
+    4-unit ceiling of ``room``: a sun from the side (5 degrees wide), a rectangular area
+    light and a point light of radius 0.3."""
+    sun = np.array([0.5, 0.3, -1.0]) / np.linalg.norm([0.5, 0.3, -1.0])
+    return [Light("SUN", direction=tuple(sun), color=(1.0,) * 3, angle=float(np.radians(5.0)), name="Sun"),
+            Light("AREA", position=(-1.2, 0.6, 3.5), direction=(0.0, 0.0, -1.0), shape="RECTANGLE", size=(1.0, 0.6),
+                  color=(100.0,) * 3, name="Area"),
+            Light("POINT", position=(1.5, 1.0, 3.0), radius=0.3, color=(100.0,) * 3, name="Point")]
+
+
+LIT_WORLD = (0.25, 0.3, 0.4)
+
+
+def lights_to_camera(world_to_camera, unit):
+    """``stage_lights`` in view space, scaled by ``unit``: positions and sizes by it,
+    powers of point and area lights by its square (so irradiance is unchanged; a sun's
+    is irradiance already)."""
+    rotation = world_to_camera[:3, :3]
+    moved = []
+    for light in stage_lights():
+        light.position = tuple((world_to_camera @ np.append(unit * np.asarray(light.position), 1.0))[:3])
+        light.direction, light.axis_u, light.axis_v = (tuple(rotation @ np.asarray(v)) for v in
+                                                        (light.direction, light.axis_u, light.axis_v))
+        light.radius, light.size = light.radius * unit, tuple(unit * np.asarray(light.size))
+        if light.type != "SUN":
+            light.color = tuple(unit * unit * np.asarray(light.color))
+        moved.append(light)
+    return Lights.of(moved)
+
+
+def stage(objects=None, offset=(0.0, 0.0, 0.0), unit=1.0, clip=(0.01, 100.0), lit=False, **camera):
     """The scene every case starts from: a floor, a box and a thin plate seen from 50
     degrees above the floor, 5 units away; everything (camera too) scaled by ``unit``
-    and moved by ``offset``. ``camera`` overrides Camera settings."""
+    and moved by ``offset``. ``camera`` overrides Camera settings. ``lit``: with
+    ``stage_lights`` (moved and scaled alike) and a grey-blue world, where ``shadow_rt``
+    and ``reflection_rt`` vary over the frame; unlit, the world is black and they are
+    1 and 0 everywhere."""
     place = translation(*offset)
     camera_to_world = camera.pop("camera_to_world", place @ rotation_x(np.radians(50)) @ translation(0, 0, 5 * unit))
     settings = {"resolution": SIZE, "clip_start": clip[0] * unit, "clip_end": clip[1] * unit,
@@ -87,7 +126,11 @@ def stage(objects=None, offset=(0.0, 0.0, 0.0), unit=1.0, clip=(0.01, 100.0), **
             meshes.append(mesh)
         instance_mesh.append(index[id(mesh)])
         matrices.append(world_to_camera @ place @ matrix)
-    return SceneArrays(cam, meshes, instance_mesh, np.array(matrices), ao_distance=unit)
+    scene = SceneArrays(cam, meshes, instance_mesh, np.array(matrices), ao_distance=unit)
+    if lit:
+        scene.lights = lights_to_camera(world_to_camera @ place, unit)
+        scene.world_color = LIT_WORLD
+    return scene
 
 
 def degenerate_additions():
@@ -134,60 +177,69 @@ WIDE_LENS = lens_for(85.0)
 NARROW_DISTANCE = 300.0
 
 
-def narrow(ortho):
+def narrow(ortho, lit=False):
     half = NARROW_DISTANCE * math.tan(math.radians(0.5))
     place = rotation_x(np.radians(50)) @ translation(0, 0, NARROW_DISTANCE)
     camera = {"camera_to_world": place, "clip_start": 1.0, "clip_end": 1000.0}
     camera.update({"projection": "ORTHO", "ortho_scale": 2 * half} if ortho else {"lens_mm": lens_for(0.5)})
-    return stage(**camera)
+    return stage(lit=lit, **camera)
 
 
 @functools.lru_cache(maxsize=None)
 def case(name):
     """(stressed scene, its settings, twin scene, twin settings, crop of the stressed
     image that the twin shows or None, what is compared: 'all' or 'geometry'[, the
-    stressed scene's unit, by which its depth is divided])."""
+    stressed scene's unit, by which its depth is divided]). ``lit_<case>``: the case
+    with ``stage(lit=True)`` on both sides."""
+    lit = name.startswith("lit_")
+    name = name[4:] if lit else name
+    scene = functools.partial(stage, lit=lit)
     d = {"ao_distance": 1.0}
     if name == "clip_1e-6_to_1e6":
-        return stage(clip=(1e-6, 1e6)), d, stage(), d, None, "all"
+        return scene(clip=(1e-6, 1e6)), d, scene(), d, None, "all"
     if name == "clip_1e-3_to_1e6":
-        return stage(clip=(1e-3, 1e6)), d, stage(), d, None, "all"
+        return scene(clip=(1e-3, 1e6)), d, scene(), d, None, "all"
     if name == "offset_1e5":
-        return stage(offset=(1e5, -1e5, 3e4)), d, stage(), d, None, "all"
+        return scene(offset=(1e5, -1e5, 3e4)), d, scene(), d, None, "all"
     if name in ("unit_1e-3", "unit_1e3"):
         unit = float(name.split("_")[1])
-        return stage(unit=unit), {"ao_distance": unit}, stage(), d, None, "all", unit
+        return scene(unit=unit), {"ao_distance": unit}, scene(), d, None, "all", unit
     if name == "orthographic_vs_1_degree":
-        return narrow(ortho=False), {"ao_distance": 1.0}, narrow(ortho=True), {"ao_distance": 1.0}, None, "all"
+        return (narrow(ortho=False, lit=lit), {"ao_distance": 1.0}, narrow(ortho=True, lit=lit), {"ao_distance": 1.0},
+                None, "all")
     if name == "fov_170":
         (w, h), (tw, th) = WIDE_SIZE, WIDE_TWIN
         crop = ((h - th) // 2, (w - tw) // 2)
-        return (stage(resolution=WIDE_SIZE, lens_mm=WIDE_LENS), {"ao_distance": 0.25},
-                stage(resolution=WIDE_TWIN, lens_mm=WIDE_LENS * w / tw), {"ao_distance": 0.25}, crop, "all")
+        return (scene(resolution=WIDE_SIZE, lens_mm=WIDE_LENS), {"ao_distance": 0.25},
+                scene(resolution=WIDE_TWIN, lens_mm=WIDE_LENS * w / tw), {"ao_distance": 0.25}, crop, "all")
     if name == "degenerate_triangles":
-        return stage(floor_and_box() + degenerate_additions()), d, stage(), d, None, "all"
+        return scene(floor_and_box() + degenerate_additions()), d, scene(), d, None, "all"
     if name in ("nan_normals", "zero_normals"):
-        return stage(bad_normals(name.split("_")[0])), d, stage(), d, None, "all"
+        return scene(bad_normals(name.split("_")[0])), d, scene(), d, None, "all"
     if name == "flipped_normals":
         flipped = [(inside_out(m), x) for m, x in floor_and_box()]
-        return stage(flipped), d, stage(), d, None, "all"
+        return scene(flipped), d, scene(), d, None, "all"
     if name == "coincident_surfaces":
         doubled = floor_and_box() + [(planar_quad("floor2", [[-6, -6, 0], [6, -6, 0], [6, 6, 0], [-6, 6, 0]], (0, 0, 1)),
                                       np.eye(4)), (aligned_box("box2", (-0.5, -0.5, 0.0), (0.5, 0.5, 1.0)), np.eye(4))]
-        return stage(doubled), d, stage(), d, None, "all"
+        return scene(doubled), d, scene(), d, None, "all"
     if name == "camera_inside_geometry":
-        return stage(room(inward=False)), d, stage(room(inward=True)), d, None, "all"
+        return scene(room(inward=False)), d, scene(room(inward=True)), d, None, "all"
     if name == "resolution_1x1":
         # The one pixel's ray is the centre pixel's of a 3x3 frame with three times the lens.
-        return stage(resolution=(1, 1)), d, stage(resolution=(3, 3), lens_mm=150.0), d, (1, 1), "geometry"
+        return scene(resolution=(1, 1)), d, scene(resolution=(3, 3), lens_mm=150.0), d, (1, 1), "geometry"
     if name == "ao_distance_huge":
-        return stage(), {"ao_distance": 1e6}, stage(), {"ao_distance": 1e3}, None, "all"
+        return scene(), {"ao_distance": 1e6}, scene(), {"ao_distance": 1e3}, None, "all"
     raise KeyError(name)
 
 
 TWIN_CASES = ["clip_1e-6_to_1e6", "clip_1e-3_to_1e6", "offset_1e5", "unit_1e-3", "unit_1e3",
               "orthographic_vs_1_degree", "fov_170", "degenerate_triangles", "nan_normals", "zero_normals",
               "flipped_normals", "coincident_surfaces", "camera_inside_geometry", "resolution_1x1", "ao_distance_huge"]
+# The same with lights and a non-black world, for the layers that shade with them (the
+# 170 degree frame is left out for its cost, one pixel for having no neighbourhood).
+LIT_CASES = ["lit_" + name for name in TWIN_CASES if name not in ("fov_170", "resolution_1x1")]
+LIT_LAYERS = ("shadow_rt", "reflection_rt")
 
 
 # -- rendering and comparing --------------------------------------------------------------
@@ -215,10 +267,14 @@ def render(scene, settings, layers=None):
     return result.layers
 
 
+def layers_of(name):
+    return list(LIT_LAYERS) if name.startswith("lit_") else LAYERS
+
+
 @functools.lru_cache(maxsize=None)
 def rendered(name):
     stressed, settings, twin, twin_settings, *_ = case(name)
-    return render(stressed, settings), render(twin, twin_settings)
+    return render(stressed, settings, layers_of(name)), render(twin, twin_settings, layers_of(name))
 
 
 @functools.lru_cache(maxsize=None)
@@ -231,10 +287,10 @@ def usual_error(name):
     step = 0.33 / max(w, h)  # a third of a pixel, diagonally (shift is in frame widths)
     moved_camera = Camera(**{**{f: getattr(cam, f) for f in cam.__dataclass_fields__},
                              "shift_x": cam.shift_x + step, "shift_y": cam.shift_y + step})
-    moved = SceneArrays(moved_camera, twin.meshes, twin.instance_mesh, twin.instance_to_camera, ao_distance=twin.ao_distance)
-    a, b = render(twin, twin_settings), render(moved, twin_settings)
+    moved = dataclasses.replace(twin, camera=moved_camera)
+    a, b = render(twin, twin_settings, layers_of(name)), render(moved, twin_settings, layers_of(name))
     mask = compared(a["depth"][..., 0], b["depth"][..., 0])
-    return {layer: difference(layer, b[layer], a[layer], mask) for layer in LAYERS}
+    return {layer: difference(layer, b[layer], a[layer], mask) for layer in layers_of(name)}
 
 
 def compared(depth_a, depth_b):
@@ -280,6 +336,25 @@ FLOOR = {"depth": 1e-5}  # the relative float32 noise of depth; others: 2e-3 of 
 @pytest.mark.parametrize("name", TWIN_CASES)
 @pytest.mark.parametrize("layer", LAYERS)
 def test_a_stressed_scene_renders_like_its_unstressed_twin(layer, name):
+    assert_like_twin(layer, name)
+
+
+@pytest.mark.parametrize("name", LIT_CASES)
+@pytest.mark.parametrize("layer", LIT_LAYERS)
+def test_a_lit_stressed_scene_renders_like_its_lit_twin(layer, name):
+    """As above, with lights and a world: then the shadow fraction and the mirror colour
+    vary over the frame, on both sides, and must vary alike. The 1st to 99th percentile
+    of the compared pixels span 0.7 to 0.8 of the shadow fraction and 0.65 to 0.9 of
+    each reflected colour channel (the world, the lit floor and its shadows): demanding
+    0.35, neither case can fall back to the unlit one's constant image unnoticed."""
+    for image in rendered(name):
+        mask = compared(image["depth"][..., 0], image["depth"][..., 0])
+        low, high = np.percentile(image[layer][mask], [1, 99], axis=0)
+        assert np.all(high - low > 0.35), f"{name}: {layer} nearly constant (1st to 99th percentile {low} .. {high})"
+    assert_like_twin(layer, name)
+
+
+def assert_like_twin(layer, name):
     stressed_scene, _, twin_scene, _, crop, what, *unit = case(name)
     stressed, twin = rendered(name)
     assert_valid(layer, stressed[layer], stressed["depth"][..., 0], inputs_for(stressed_scene))
@@ -311,6 +386,21 @@ def test_a_stressed_scene_renders_like_its_unstressed_twin(layer, name):
     assert p99 <= 2 * usual_p99 + 10 * floor, f"{layer} on {name}: 99th percentile {p99:.3g}, usual {usual_p99:.3g}"
 
 
+# The screen-space AO passes keep their raw texture (``<layer>:raw``). Their read-back
+# maps NaN to 1 and clips to [0, 1] (as depth darkening's does), so the layers
+# themselves are finite and in range by construction: a NaN the stressed scene makes
+# would show up only as a pixel at 1.
+RAW_LAYERS = ("ao_ssao", "ao_hbao", "ao_gtao")
+
+
+@pytest.mark.parametrize("name", TWIN_CASES)
+@pytest.mark.parametrize("layer", RAW_LAYERS)
+def test_stressed_scenes_make_no_nan_that_the_read_back_would_hide(layer, name):
+    scene, settings, *_ = case(name)
+    raw, _ = render_raw(scene, layer, settings)
+    assert np.isfinite(raw).all(), f"{layer} on {name}: {int((~np.isfinite(raw)).sum())} non-finite raw values"
+
+
 @functools.lru_cache(maxsize=None)
 def radius_dependent():
     """Layers whose output changes with the AO distance, found by rendering."""
@@ -326,8 +416,9 @@ def test_a_vanishing_ao_distance_leaves_nothing_occluded(layer):
 
     Blurs are off: the bilateral blur lets taps of the other face in next to a convex
     edge, which bends a blurred bent normal there at any radius (a denoising matter,
-    not this limit's)."""
-    scene = stage()
+    not this limit's). The shadow and mirror layers are rendered lit: their rays must
+    not be confined to the AO distance."""
+    scene = stage(lit=layer in LIT_LAYERS)
     no_blur = {f"{p.name}.blur_radius": 0 for p in GRAPH.passes if "blur_radius" in p.parameters}
     tiny = render(scene, {"ao_distance": 1e-6, **no_blur})
     usual = render(scene, {"ao_distance": 1.0, **no_blur})
@@ -355,8 +446,9 @@ def one_sample_settings():
 def test_one_sample_is_valid_and_near_the_default(layer):
     """Every sample count at its minimum: noisier, but valid, and its mean over the
     frame (where noise averages out) within 0.1 of the default's: a horizon walk of one
-    step finds lower horizons, so one sample is lighter, not only noisier."""
-    scene = stage()
+    step finds lower horizons, so one sample is lighter, not only noisier. The shadow
+    and mirror layers are rendered lit (unlit they are constant)."""
+    scene = stage(lit=layer in LIT_LAYERS)
     one, usual = render(scene, one_sample_settings()), render(scene, {"ao_distance": 1.0})
     depth = one["depth"][..., 0]
     assert_valid(layer, one[layer], depth, inputs_for(scene))
