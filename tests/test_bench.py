@@ -126,10 +126,10 @@ def test_cycles_images_are_rendered_again_for_another_blender_or_a_changed_scene
     _append(root / "README.md")
     _append(root / "addon" / "shaders" / "rt_ao.frag", "\n// changed\n")
     assert rendered() == 0  # our shaders do not change Cycles' pixels
-    real = bench.blender_build() if hasattr(bench, "blender_build") else "5.3.0"
-    monkeypatch.setattr(bench, "blender_build", lambda: "4.5.15 LTS 0123456789ab", raising=False)
+    real = bench.blender_build()
+    monkeypatch.setattr(bench, "blender_build", lambda: "4.5.15 LTS 0123456789ab")
     assert rendered() == 3
-    monkeypatch.setattr(bench, "blender_build", lambda: real, raising=False)
+    monkeypatch.setattr(bench, "blender_build", lambda: real)
     assert rendered() == 0
     _append(root / "addon" / "blender" / "scenes.py")
     assert rendered() == 3

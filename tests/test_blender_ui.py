@@ -11,11 +11,11 @@ import addon
 import render_mode_scene
 from addon.blender import api, extract, properties, reference, render_integration, scenes, ui
 from addon.core import exr
-from addon.core.compare import gbuffer_agreement, silhouettes
 from addon.core.errors import GILayersError
 from addon.core.params import validate
 from addon.core.passes import GRAPH
 from blender_compositor import file_output
+from depth_match import assert_same_depth
 
 
 @pytest.fixture
@@ -47,7 +47,7 @@ def _scene(tmp_path, frames=(1, 3)):
 
 
 def test_register_unregister_leaves_nothing_and_registers_again():
-    events = ("render_pre", "render_complete", "render_cancel", "save_pre")
+    events = ("render_pre", "render_complete", "render_cancel")
     counts = {e: len(getattr(bpy.app.handlers, e)) for e in events}
     for _ in range(2):
         addon.register()
@@ -242,24 +242,12 @@ def _render_depths(scene, tmp_path):
     return ours, theirs
 
 
-def _assert_same_depth(ours, theirs):
-    """Both rasterize the same float32 triangles at pixel centres: equal coverage off
-    silhouettes, depth equal to float rounding."""
-    normals = np.ones(ours.shape[:2] + (3,), np.float32)  # depth alone is compared
-    agreement = gbuffer_agreement({"depth": ours, "normal": normals}, {"depth": theirs, "normal": normals})
-    assert agreement["covered"] > 0.3 * agreement["pixels"]
-    assert agreement["coverage_differs_off_silhouette"] == 0, agreement
-    assert agreement["depth_rel_median"] < 1e-6 and agreement["depth_rel_p99"] < 1e-4, agreement
-    inner = ~silhouettes(theirs[..., 0])  # every pixel off the silhouettes, not just 99 %
-    assert np.max(np.abs(ours - theirs)[..., 0][inner] / theirs[..., 0][inner]) < 1e-4
-
-
 def test_a_renders_layers_are_of_the_geometry_blender_renders(registered, tmp_path):
     # Render levels, render visibility, particle render amounts and Is Viewport all
     # differ from the viewport here (render_mode_scene): the depth GI Layers hands to
     # the compositor during an F12 render must be Cycles' Depth pass of that render.
     scene = render_mode_scene.build(scenes.empty_file())
-    _assert_same_depth(*_render_depths(scene, tmp_path))
+    assert_same_depth(*_render_depths(scene, tmp_path))
     report = json.loads((tmp_path / "gi" / "Scene_ViewLayer_0001.json").read_text())
     rendered = 2 + 768 + 12 + 12 + 2 + 12 * (render_mode_scene.PARTICLES + 1)  # RenderHidden left out
     assert report["evaluation"] == "render" and report["scene"]["triangles"] == rendered, report["scene"]
@@ -276,7 +264,7 @@ def test_a_renders_layers_show_rigid_bodies_where_the_simulation_has_them(regist
     for frame in range(1, 25):  # played as a user would, filling the simulation's cache
         scene.frame_set(frame)
     ours, theirs = _render_depths(scene, tmp_path)
-    _assert_same_depth(ours, theirs)
+    assert_same_depth(ours, theirs)
     assert abs(box.evaluated_get(bpy.context.evaluated_depsgraph_get()).matrix_world.translation.z - 2.5) > 0.5
 
 
@@ -304,14 +292,15 @@ def test_each_rendered_frame_is_evaluated_once_for_all_view_layers(registered, t
             assert json.loads((tmp_path / "gi" / f"Scene_{name}_{frame:04d}.json").read_text())["frame"] == frame
 
 
-def test_an_evaluation_copy_left_by_a_render_is_never_saved(registered, tmp_path):
-    # A render that ended without its end handlers running would leave its copy of the
-    # scene behind; saving the file removes it first.
+def test_an_evaluation_copy_is_never_saved_and_goes_when_the_render_ends(registered, tmp_path):
+    # A copy made inside a render stays until the render ends (removing it earlier
+    # crashes Blender); a file saved meanwhile must not hold it.
     scene, _ = _scene(tmp_path)
     request = extract._Request(view_layer=scene.view_layers[0].name)
     extract.evaluate(scene, [request], inside_render=True)
     assert request.result is not None and len(bpy.data.scenes) == 2
     bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "saved.blend"), copy=True)
-    assert [s.name for s in bpy.data.scenes] == ["Scene"]
     with bpy.data.libraries.load(str(tmp_path / "saved.blend")) as (data_from, _):
         assert data_from.scenes == ["Scene"]
+    render_integration.render_end(scene)
+    assert [s.name for s in bpy.data.scenes] == ["Scene"]

@@ -237,7 +237,10 @@ def is_extraction(scene) -> bool:
 
 
 def remove_evaluation_copies() -> None:
-    """Remove the copies ``evaluate`` left for after a render (none outside one)."""
+    """Remove the copies ``evaluate`` left for after a render (none outside one).
+
+    A copy has no users, so Blender never writes one into a .blend, even one a render
+    left behind."""
     for copy in [s for s in bpy.data.scenes if s.get(EVALUATION_COPY)]:
         bpy.data.scenes.remove(copy)
 
@@ -302,10 +305,10 @@ def _place_rigid_bodies(scene, requests: list[_Request]) -> None:
     bodies = {ob.name for ob in world.collection.all_objects if ob.rigid_body is not None}
     if not bodies:
         return
-    scene.frame_set(scene.frame_current, subframe=scene.frame_subframe)  # the view layers at the frame
-    for request in requests:
+    depsgraphs = [scene.view_layers[r.view_layer].depsgraph for r in requests]  # exist, so frame_set evaluates them
+    scene.frame_set(scene.frame_current, subframe=scene.frame_subframe)
+    for request, depsgraph in zip(requests, depsgraphs):
         arrays = request.result
-        depsgraph = scene.view_layers[request.view_layer].depsgraph
         to_camera = arrays.camera.world_to_camera()
         count = Counter(arrays.instance_names)
         for i, name in enumerate(arrays.instance_names):

@@ -89,16 +89,7 @@ def render_end(scene, _depsgraph=None) -> None:
         remove_evaluation_copies()
 
 
-@persistent
-def save_pre(_filepath=None, _depsgraph=None) -> None:
-    """No evaluation copy is ever saved into a .blend (one left by a render that
-    ended without its handlers running), unless a render still needs it."""
-    if not bpy.app.is_job_running("RENDER"):
-        remove_evaluation_copies()
-
-
-HANDLERS = (("render_pre", render_pre), ("render_complete", render_end), ("render_cancel", render_end),
-            ("save_pre", save_pre))
+HANDLERS = (("render_pre", render_pre), ("render_complete", render_end), ("render_cancel", render_end))
 
 
 def compute_frame(scene, view_layer, frame: int, arrays, extraction_seconds: float) -> dict:

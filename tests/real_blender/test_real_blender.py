@@ -20,6 +20,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -27,7 +28,9 @@ import numpy as np
 import pytest
 
 from addon.core import exr
-from addon.core.compare import gbuffer_agreement, silhouettes
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/, for the helpers shared with the bpy tests
+from depth_match import assert_same_depth  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 WORK = ROOT / "build" / "real-blender"
@@ -106,12 +109,7 @@ def assert_layers_are_of_the_rendered_geometry(folder, rendered):
     ``rendered``), to float rounding, and its report counts the rendered instances."""
     theirs = exr.read_channels(rendered)["ViewLayer.Depth.Z"][..., None]
     ours = exr.read_channels(folder / "gilayers" / "Scene_ViewLayer_0001.exr")["ViewLayer.Depth.Z"][..., None]
-    normals = np.ones(ours.shape[:2] + (3,), np.float32)  # depth alone is compared
-    agreement = gbuffer_agreement({"depth": ours, "normal": normals}, {"depth": theirs, "normal": normals})
-    assert agreement["coverage_differs_off_silhouette"] == 0, agreement
-    assert agreement["depth_rel_median"] < 1e-6 and agreement["depth_rel_p99"] < 1e-4, agreement
-    inner = ~silhouettes(theirs[..., 0])  # every pixel off the silhouettes, not just 99 %
-    assert np.max(np.abs(ours - theirs)[..., 0][inner] / theirs[..., 0][inner]) < 1e-4
+    assert_same_depth(ours, theirs)
     report = json.loads((folder / "gilayers" / "Scene_ViewLayer_0001.json").read_text())
     assert report["evaluation"] == "render" and report["scene"]["instances"] == 30, report["scene"]
 
