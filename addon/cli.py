@@ -82,6 +82,8 @@ def _bench_options(p: argparse.ArgumentParser) -> None:
                    help="Cycles samples of each of the reference's two halves (default 512)")
     p.add_argument("--peer-samples", default="1,4,16,64,256,1024", help="Cycles sample counts run as peers ('' for none)")
     p.add_argument("--max-rays", type=int, default=256, help="most rays per pixel swept for ray-traced methods (default 256)")
+    p.add_argument("--no-oidn-peers", dest="oidn_peers", action="store_false",
+                   help="leave out Cycles + Open Image Denoise (Blender's Denoise node) at each peer sample count")
     p.add_argument("--scaling", action="store_true", help="also measure time against pixels, samples and triangles")
     p.add_argument("--scaling-triangles", default="10000,100000,1000000,4000000", help="triangle counts of the scaling run")
     p.add_argument("--out-dir", type=Path, help="folder of bench.json, bench.md and the PNGs (default build/bench/WxH)")

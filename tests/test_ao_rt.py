@@ -33,7 +33,7 @@ SAMPLES = 256  # per half: each side is the mean of two renders
 def render_halves(scene, samples=SAMPLES):
     """Two ao_rt renders and two Cycles renders (different seeds), and the pixels to compare."""
     arrays = extract(scene)
-    ours = [render_layers(arrays, ["ao_rt"], {"ao_rt.samples": samples, "ao_rt.seed": seed, "ao_rt.blur_radius": 0}
+    ours = [render_layers(arrays, ["ao_rt"], {"ao_rt.samples": samples, "ao_rt.seed": seed, "ao_rt.denoise": "off"}
                           ).layers["ao_rt"][..., 0] for seed in (11, 12)]
     theirs = [reference.render_reference(scene, scene.view_layers[0], samples=samples, seed=seed)[0]
               for seed in (21, 22)]
@@ -96,23 +96,43 @@ def test_batches_continue_one_sequence():
     np.testing.assert_allclose(many, one, atol=1e-6)
 
 
-def test_the_blur_cuts_noise_without_moving_the_mean():
-    """Denoised presets: at 4 rays the blurred estimate is closer to a 1024-ray one than
-    the raw one, and the image mean moves less than the raw noise would allow."""
+def test_the_denoiser_cuts_noise_without_moving_the_mean():
+    """Denoised presets: at 2 rays the denoised estimate is far closer to a 1024-ray one
+    than the raw one, the image mean moves less than 0.003, and the report's
+    ``mean_shift`` is that move."""
     scene = box_scene((96, 72))
     base = {"ao_distance": 1.0, "ao_rt.seed": 3}
-    truth = render_layers(scene, ["ao_rt"], {**base, "ao_rt.samples": 1024, "ao_rt.blur_radius": 0,
+    truth = render_layers(scene, ["ao_rt"], {**base, "ao_rt.samples": 1024, "ao_rt.denoise": "off",
                                              "ao_rt.seed": 8}).layers["ao_rt"]
-    raw = render_layers(scene, ["ao_rt"], {**base, "ao_rt.samples": 4, "ao_rt.blur_radius": 0}).layers["ao_rt"]
-    blurred = render_layers(scene, ["ao_rt"], {**base, "ao_rt.samples": 4, "ao_rt.blur_radius": 3}).layers["ao_rt"]
-    assert np.abs(blurred - truth).mean() < 0.5 * np.abs(raw - truth).mean()
-    assert abs(float(blurred.mean() - truth.mean())) < 0.005
+    raw = render_layers(scene, ["ao_rt"], {**base, "ao_rt.samples": 2, "ao_rt.denoise": "off"}).layers["ao_rt"]
+    result = render_layers(scene, ["ao_rt"], {**base, "ao_rt.samples": 2, "ao_rt.denoise": "fast"})
+    denoised = result.layers["ao_rt"]
+    covered = truth[..., 0] > 0
+    assert np.abs(denoised - truth)[covered].mean() < 0.25 * np.abs(raw - truth)[covered].mean()
+    assert abs(float(denoised[covered].mean() - truth[covered].mean())) < 0.003
+    note = result.report["scene"]["denoise"]["ao_rt"]
+    assert note["mode"] == "fast"
+    assert note["mean_shift"] == pytest.approx(float(denoised[covered].mean() - raw[covered].mean()), abs=1e-5)
+
+
+def test_quality_denoising_runs_open_image_denoise():
+    """``denoise=quality`` goes through Blender's OIDN (the Blender side registers it):
+    at 2 rays it is far closer to the converged AO than the raw estimate."""
+    scene = box_scene((96, 72))
+    base = {"ao_distance": 1.0, "ao_rt.seed": 3, "ao_rt.samples": 2}
+    truth = render_layers(scene, ["ao_rt"], {**base, "ao_rt.samples": 1024, "ao_rt.denoise": "off"}).layers["ao_rt"]
+    raw = render_layers(scene, ["ao_rt"], {**base, "ao_rt.denoise": "off"}).layers["ao_rt"]
+    result = render_layers(scene, ["ao_rt"], {**base, "ao_rt.denoise": "quality"})
+    covered = truth[..., 0] > 0
+    assert np.abs(result.layers["ao_rt"] - truth)[covered].mean() < 0.5 * np.abs(raw - truth)[covered].mean()
+    assert np.all(result.layers["ao_rt"][~covered] == 0)  # background stays background
+    assert result.report["scene"]["denoise"]["ao_rt"]["mode"] == "quality"
 
 
 def test_error_falls_with_samples():
     """Against a 2048-ray render, 64 rays are closer than 4: the estimate converges."""
     scene = box_scene()
-    settings = {"ao_distance": 1.0, "ao_rt.seed": 5, "ao_rt.blur_radius": 0}
+    settings = {"ao_distance": 1.0, "ao_rt.seed": 5, "ao_rt.denoise": "off"}
     truth = render_layers(scene, ["ao_rt"], {**settings, "ao_rt.samples": 2048, "ao_rt.seed": 9}).layers["ao_rt"]
     errors = [np.abs(render_layers(scene, ["ao_rt"], {**settings, "ao_rt.samples": n}).layers["ao_rt"] - truth).mean()
               for n in (4, 64)]

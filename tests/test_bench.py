@@ -30,6 +30,21 @@ def test_the_pareto_front_keeps_exactly_the_points_nothing_beats():
         assert (i in front) == (not beaten)
 
 
+def test_equal_error_speed_up_interpolates_the_peers_curve():
+    from addon.core.bench_report import equal_error_rows, time_at_mae
+
+    peer = [{"mae": 0.1, "frame_s": 1.0}, {"mae": 0.05, "frame_s": 4.0}, {"mae": 0.025, "frame_s": 16.0}]
+    assert time_at_mae(peer, 0.05) == 4.0
+    assert abs(time_at_mae(peer, 0.05 / np.sqrt(2)) - 8.0) < 1e-9  # halfway on log-log: error ~ 1/sqrt(time)
+    assert time_at_mae(peer, 0.2) is None and time_at_mae(peer, 0.01) is None  # never extrapolated
+    rows = [{"scene": s, "method": "cycles", "point": f"{i}", **p} for s in "ab" for i, p in enumerate(peer)]
+    rows += [{"scene": "a", "method": "ao_rt", "point": "1 ray + fast", "mae": 0.05, "frame_s": 0.5},
+             {"scene": "b", "method": "ao_rt", "point": "1 ray + fast", "mae": 0.2, "frame_s": 0.5}]
+    (entry,) = equal_error_rows(rows)
+    assert entry["cycles"] == {"median": 8.0, "min": 8.0, "max": 8.0, "scenes": 1, "of": 2}
+    assert entry["cycles + oidn"]["scenes"] == 0
+
+
 def test_the_plot_draws_every_series_in_its_colour():
     series = {"a": [(0.01, 0.1, "x"), (0.1, 0.05, "y")], "b": [(1.0, 0.02, "z")]}
     image = error_time_plot(series, "title")
@@ -53,8 +68,12 @@ def test_bench_measures_every_ao_method_and_peer_and_rerenders_its_tables(tmp_pa
     measured = {(r["method"], r["point"]) for r in report["rows"]}
     for m in methods:
         points = [p for (method, p) in measured if method == m]
-        assert points and (set(points) == set(PRESET_NAMES) or all(p.endswith(("ray", "rays")) for p in points))
-    assert {("cycles", "1 spp"), ("cycles", "2 spp")} <= measured
+        assert points and (set(points) == set(PRESET_NAMES) or all(p.endswith(("ray", "rays", "+ fast")) for p in points))
+    assert {("ao_rt", "1 ray"), ("ao_rt", "1 ray + fast"), ("ao_rt", "2 rays + fast")} <= measured
+    assert {("cycles", "1 spp"), ("cycles", "2 spp"), ("cycles + oidn", "1 spp"), ("cycles + oidn", "2 spp")} <= measured
+    raw, denoised = (next(r for r in report["rows"] if (r["method"], r["point"]) == ("cycles" + x, "1 spp"))
+                     for x in ("", " + oidn"))
+    assert denoised["mae"] < raw["mae"]  # the node did denoise: 1 spp is mostly noise
     for r in report["rows"]:
         assert r["pixels"] > 0
         assert r["frame_s"] > 0 and (r["method"] == "cycles" or abs(sum(r["passes_s"].values()) - r["frame_s"]) < 0.5)
@@ -104,8 +123,8 @@ def test_cycles_images_are_rendered_again_for_another_blender_or_a_changed_scene
     def render(scene, view_layer, samples, seed=0):
         renders.append((samples, seed))
         depth = np.ones((4, 8, 1), np.float32)
-        return {"depth": depth, "ao": np.full((4, 8, 1), 0.5 + 0.01 * seed, np.float32)}, \
-            {"render_seconds": 0.1, "seed": seed}
+        return {"depth": depth, "ao": np.full((4, 8, 1), 0.5 + 0.01 * seed, np.float32),
+                "normal": np.zeros((4, 8, 3), np.float32)}, {"render_seconds": 0.1, "seed": seed}
 
     root = _repository_copy(tmp_path)
     monkeypatch.setattr(bench.reference, "render_reference", render)

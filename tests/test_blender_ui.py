@@ -9,7 +9,7 @@ import pytest
 
 import addon
 import render_mode_scene
-from addon.blender import api, extract, properties, reference, render_integration, scenes, ui
+from addon.blender import api, extract, oidn, properties, reference, render_integration, scenes, ui
 from addon.core import exr
 from addon.core.errors import GILayersError
 from addon.core.params import validate
@@ -92,7 +92,12 @@ def test_settings_become_the_cores_checked_settings(registered):
     assert names == ["ao_hbao", "depth"]
     assert values == {"preset": "medium", "ao_hbao.directions": 5, "ao_hbao.blur_radius": 0, "ao_hbao.resolution": 0.25}
     assert validate(values, GRAPH.passes) == values
-    settings.use_ao, settings.layer_depth = False, False
+    settings.ao_method, settings.denoise, settings.layer_shadow_rt = "ao_rt", "QUALITY", True
+    names, values = properties.request(settings)
+    assert names == ["ao_rt", "depth", "shadow_rt"]
+    assert values["ao_rt.denoise"] == values["shadow_rt.denoise"] == "quality"
+    assert "ao_hbao.denoise" not in values
+    settings.use_ao, settings.layer_depth, settings.layer_shadow_rt = False, False, False
     with pytest.raises(GILayersError, match="no layers selected"):
         properties.request(settings)
 
@@ -304,3 +309,29 @@ def test_an_evaluation_copy_is_never_saved_and_goes_when_the_render_ends(registe
         assert data_from.scenes == ["Scene"]
     render_integration.render_end(scene)
     assert [s.name for s in bpy.data.scenes] == ["Scene"]
+
+
+def test_an_animation_render_denoises_its_layers_with_open_image_denoise(registered, tmp_path):
+    """Render Animation with the RT method and the Quality denoiser: each frame's layer is
+    denoised by OIDN inside the render (whose datablocks may not be removed then) and
+    nothing of it is left once the render ends."""
+    scene, settings = _scene(tmp_path)
+    settings.enabled, settings.ao_method, settings.denoise = True, "ao_rt", "QUALITY"
+    settings.use_custom_samples, settings.samples = True, 2
+    scene.frame_end = 2
+    scene.render.use_sequencer = False  # the set-up in which a removal mid-render crashes Blender 5.3
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = 1
+    scene.render.filepath = str(tmp_path / "render" / "f_")
+    bpy.ops.render.render(animation=True)
+    for frame in (1, 2):
+        report = json.loads((tmp_path / "gi" / f"Scene_ViewLayer_{frame:04d}.json").read_text())
+        assert report["scene"]["denoise"]["ao_rt"]["mode"] == "quality", report.get("error")
+        ao = exr.read_channels(tmp_path / "gi" / f"Scene_ViewLayer_{frame:04d}.exr")["ViewLayer.AO_RT.V"]
+        covered = ao > 0
+        assert covered.any() and np.isfinite(ao).all()
+        # 2 raw rays per pixel give 0, 0.5 or 1 (and cosine-free weights of the same); OIDN's
+        # output is spread between them
+        assert len(np.unique(np.round(ao[covered], 3))) > 50
+    assert [s.name for s in bpy.data.scenes] == ["Scene"]
+    assert not [b.name for c in (bpy.data.images, bpy.data.node_groups) for b in c if oidn.MARK in b]

@@ -10,6 +10,8 @@ from synthetic import aligned_box, quad, rotation_x, scene_of, translation
 
 
 def reflection(scene, **settings):
+    """The raw estimate unless a test asks for the denoiser."""
+    settings = {"denoise": "off", **settings}
     return render_layers(scene, ["reflection_rt"], {f"reflection_rt.{k}": v for k, v in settings.items()}).layers["reflection_rt"]
 
 

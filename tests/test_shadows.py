@@ -36,6 +36,8 @@ def pixel_centres(resolution=N):
 
 
 def shadow(scene, **settings):
+    """The raw estimate unless a test asks for the denoiser."""
+    settings = {"denoise": "off", **settings}
     return render_layers(scene, ["shadow_rt"], {f"shadow_rt.{k}": v for k, v in settings.items()}).layers["shadow_rt"][..., 0]
 
 
@@ -187,7 +189,8 @@ def test_shadow_fraction_agrees_with_cycles():
     scene = cycles_shadow_scene()
     arrays = extract(scene)
     assert arrays.lights.count == 4 and arrays.lights.cast_shadow.tolist().count(True) == 3
-    ours = [render_layers(arrays, ["shadow_rt", "depth"], {"shadow_rt.samples": CYCLES_SAMPLES, "shadow_rt.seed": seed})
+    ours = [render_layers(arrays, ["shadow_rt", "depth"], {"shadow_rt.samples": CYCLES_SAMPLES, "shadow_rt.seed": seed,
+                                                          "shadow_rt.denoise": "off"})
             for seed in (3, 4)]
     v = [o.layers["shadow_rt"][..., 0] for o in ours]
     depth = ours[0].layers["depth"][..., 0]

@@ -56,7 +56,7 @@ from ..core.params import PRESET_NAMES
 from ..core.passes import GRAPH
 from ..core.preview import write_png
 from ..core.render import render_layers
-from . import reference, scenes
+from . import oidn, reference, scenes
 from .extract import extract
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -78,28 +78,39 @@ def is_ray_traced(layer: str) -> bool:
     return layer.endswith("_rt") and "samples" in GRAPH.producer[layer].parameters
 
 
+DENOISED_RAYS = (1, 2, 4, 8, 16)  # rays per pixel measured with the fast denoiser
+
+
 def sweep(layer: str, max_rays: int = 256) -> list[tuple[str, dict]]:
     """(label, settings) of the points measured for ``layer``: its presets, or for a
-    ray-traced method rays per pixel in powers of two (its convergence is the point)."""
+    ray-traced method rays per pixel in powers of two, raw (its convergence is the
+    point) and, where it has a denoiser, 1-16 rays denoised (``fast``)."""
     if is_ray_traced(layer):
-        param = GRAPH.producer[layer].parameters["samples"]
+        params = GRAPH.producer[layer].parameters
+        param = params["samples"]
         lo = max(1, int(param.minimum or 1))
         hi = min(int(param.maximum or max_rays), max_rays)
         counts = [n for n in (2 ** k for k in range(0, 21)) if lo <= n <= hi]
-        return [(f"{n} ray{'s' if n > 1 else ''}", {f"{layer}.samples": n}) for n in counts]
+        raw = {f"{layer}.denoise": "off"} if "denoise" in params else {}
+        points = [(f"{n} ray{'s' if n > 1 else ''}", {f"{layer}.samples": n, **raw}) for n in counts]
+        if "denoise" in params:
+            points += [(f"{n} ray{'s' if n > 1 else ''} + fast", {f"{layer}.samples": n, f"{layer}.denoise": "fast"})
+                       for n in DENOISED_RAYS if lo <= n <= hi]
+        return points
     return [(name, {f"{layer}.preset": name}) for name in PRESET_NAMES]
 
 
 def default_point(layer: str, points: list[tuple[str, dict]]) -> str:
     """The point a user gets without asking: medium, or the sweep point nearest the
-    medium preset's ray count."""
+    medium preset's ray count (and denoiser)."""
     labels = [label for label, _ in points]
     if "medium" in labels:
         return "medium"
-    medium = GRAPH.producer[layer].presets.get("medium", {}).get("samples")
-    if medium is None:
+    medium = GRAPH.producer[layer].presets.get("medium", {})
+    if "samples" not in medium:
         return labels[len(labels) // 2]
-    return min(points, key=lambda p: abs(math.log(p[1][f"{layer}.samples"] / medium)))[0]
+    same_denoiser = [p for p in points if p[1].get(f"{layer}.denoise", "off") == medium.get("denoise", "off")] or points
+    return min(same_denoiser, key=lambda p: abs(math.log(p[1][f"{layer}.samples"] / medium["samples"])))[0]
 
 
 @dataclass
@@ -268,20 +279,36 @@ def cached_reference(source: Source, scene, samples: int) -> tuple[dict, dict]:
     return layers, info
 
 
-def cached_peer(source: Source, scene, samples: int) -> tuple[np.ndarray, float]:
-    """Cycles' AO at ``samples`` spp (a seed of its own) and its render time."""
+def cached_peer(source: Source, scene, samples: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """Cycles' AO at ``samples`` spp (a seed of its own), its Normal pass (the guide
+    Blender's Denoise node is given) and its render time."""
     w, h = scene.render.resolution_x, scene.render.resolution_y
     folder = CACHE_DIR / f"{source.name}_{w}x{h}"
     path = folder / f"cycles_{samples}spp_{cycles_key(source)}.exr"
     meta = path.with_suffix(".json")
+    normal_channels = [f"ViewLayer.Normal.{c}" for c in "XYZ"]
     if path.exists() and meta.exists():
-        return exr.read_channels(path)["ViewLayer.AO.V"], json.loads(meta.read_text())["render_seconds"]
+        channels = exr.read_channels(path)
+        return (channels["ViewLayer.AO.V"], np.stack([channels[c] for c in normal_channels], axis=-1),
+                json.loads(meta.read_text())["render_seconds"])
     layers, report = reference.render_reference(scene, scene.view_layers[0], samples, seed=100 + samples)
     folder.mkdir(parents=True, exist_ok=True)
     with exr.atomic_paths(path, meta) as (tmp_exr, tmp_json):
-        exr.write_multilayer(tmp_exr, {"ViewLayer.AO.V": layers["ao"][..., 0]})
+        exr.write_multilayer(tmp_exr, {"ViewLayer.AO.V": layers["ao"][..., 0],
+                                       **{c: layers["normal"][..., i] for i, c in enumerate(normal_channels)}})
         exr.write_json(tmp_json, {"render_seconds": report["render_seconds"], "seed": report["seed"]})
-    return layers["ao"][..., 0], report["render_seconds"]
+    return layers["ao"][..., 0], layers["normal"], report["render_seconds"]
+
+
+def oidn_peer(ao: np.ndarray, normal: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, float]:
+    """Cycles' AO through Blender's Denoise node as a user would wire it: HDR, the
+    Normal pass as normal guide and a white albedo where a surface is (AO has no
+    colour); returns the denoised AO and the node's time (measured, never cached)."""
+    covered = (depth < COVERED_BELOW)[..., None]
+    albedo = np.where(covered, np.float32(1.0), np.float32(0.0)) * np.ones((1, 1, 3), np.float32)
+    t0 = time.perf_counter()
+    out = oidn.denoise(ao[..., None].astype(np.float32), normal.astype(np.float32), albedo, hdr=True)
+    return out[..., 0], time.perf_counter() - t0
 
 
 # -- measuring --------------------------------------------------------------------------
@@ -368,7 +395,7 @@ def bench_source(source: Source, args, methods: list[str], progress: Progress, r
             progress.step(f"{source.name} {layer} {label}",
                           f"MAE {row['mae']:.4f} bias {row['bias']:+.4f} frame {row['frame_s'] * 1e3:.1f} ms")
     for spp in args.peer_samples:
-        ao, seconds = cached_peer(source, scene, spp)
+        ao, normal, seconds = cached_peer(source, scene, spp)
         row = {"scene": source.name, "method": "cycles", "point": f"{spp} spp", "frame_s": seconds, "ao_s": seconds,
                "passes_s": {"cycles": seconds}, "samples": spp, **ao_errors(ao, ref["ao"], ref["depth"], ref["noise"])}
         rows.append(row)
@@ -376,6 +403,18 @@ def bench_source(source: Source, args, methods: list[str], progress: Progress, r
             tiles += [(f"Cycles {spp} spp", np.repeat(ao[..., None], 3, -1)),
                       ("Cycles error", error_colors(error_image(ao, ref)))]
         progress.step(f"{source.name} cycles {spp} spp", f"MAE {row['mae']:.4f} {seconds:.1f} s")
+        if args.oidn_peers:
+            denoised, node_seconds = oidn_peer(ao, normal, ref["depth"])
+            row = {"scene": source.name, "method": "cycles + oidn", "point": f"{spp} spp",
+                   "frame_s": seconds + node_seconds, "ao_s": seconds + node_seconds,
+                   "passes_s": {"cycles": seconds, "denoise": node_seconds}, "samples": spp,
+                   **ao_errors(denoised, ref["ao"], ref["depth"], ref["noise"])}
+            rows.append(row)
+            if spp == min(args.peer_samples):
+                tiles += [(f"Cycles {spp} spp + OIDN", np.repeat(denoised[..., None], 3, -1)),
+                          ("Cycles + OIDN error", error_colors(error_image(denoised, ref)))]
+            progress.step(f"{source.name} cycles {spp} spp + oidn",
+                          f"MAE {row['mae']:.4f} {seconds:.1f} + {node_seconds:.1f} s")
     info = {"scene": source.name, "blend": str(source.blend) if source.blend else None,
             "triangles": arrays.triangle_count, "ao_distance": arrays.ao_distance,
             "extraction_s": statistics.median(extraction), "reference_samples": ref_info["samples"],
@@ -500,7 +539,8 @@ def main(args) -> int:
     w, h = args.resolution
     out_dir = args.out_dir or ROOT / "build" / "bench" / f"{w}x{h}"
     out_dir.mkdir(parents=True, exist_ok=True)
-    per_scene = 1 + sum(len(sweep(m, args.max_rays)) for m in methods) + len(args.peer_samples)
+    per_scene = 1 + sum(len(sweep(m, args.max_rays)) for m in methods) + len(args.peer_samples) * (
+        2 if args.oidn_peers else 1)
     scaling_steps = 0
     if args.scaling:
         scaling_steps = len(methods) * (3 + len(args.scaling_triangles)) + sum(

@@ -24,6 +24,10 @@ RESOLUTIONS = (("PRESET", "Preset", "the preset's AO resolution", 0),
                ("0.5", "Half", "AO at half the output resolution, upsampled depth-aware", 2),
                ("0.25", "Quarter", "AO at a quarter of the output resolution, upsampled depth-aware", 3))
 DEFAULT_METHOD = "ao_gtao"
+DENOISE_MODES = (("PRESET", "Preset", "the preset's denoiser", 0),
+                 ("OFF", "Off", "no denoising: the raw, unbiased estimate", 1),
+                 ("FAST", "Fast", "edge-aware a-trous filter guided by the surfaces (GLSL)", 2),
+                 ("QUALITY", "Quality", "Open Image Denoise, the library behind Blender's Denoise node", 3))
 
 
 def _graph():
@@ -108,6 +112,9 @@ def _settings_class():
         "resolution": bpy.props.EnumProperty(
             name="Resolution", items=RESOLUTIONS, default="PRESET",
             description="Fraction of the output size the AO is computed at"),
+        "denoise": bpy.props.EnumProperty(
+            name="Denoise", items=DENOISE_MODES, default="PRESET",
+            description="Denoiser of the ray-traced layers (RT AO, shadows)"),
         "output_directory": bpy.props.StringProperty(
             name="Folder", subtype="DIR_PATH", default="//gilayers/", options={"PATH_SUPPORTS_BLEND_RELATIVE"},
             description="Where each frame's multilayer EXR and JSON report are written "
@@ -154,6 +161,8 @@ def request(settings, names=None) -> tuple[list[str], dict]:
             values[f"{p.name}.blur_radius"] = settings.blur_radius
         if settings.resolution != "PRESET" and "resolution" in p.parameters:
             values[f"{p.name}.resolution"] = float(settings.resolution)
+        if settings.denoise != "PRESET" and "denoise" in p.parameters:
+            values[f"{p.name}.denoise"] = settings.denoise.lower()
     return names, validate(values, _graph().passes)
 
 

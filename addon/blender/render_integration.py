@@ -32,7 +32,7 @@ import bpy
 from bpy.app.handlers import persistent
 
 from ..core.errors import GILayersError
-from . import api, properties
+from . import api, oidn, properties
 from .extract import extract_view_layers, is_extraction, remove_evaluation_copies
 
 GROUP_PREFIX = "GI Layers"
@@ -57,8 +57,8 @@ def render_pre(scene, _depsgraph=None) -> None:
     printed and the node's image is pointed at the frame's (unwritten) file, so the
     composite shows a missing image instead of silently reusing the previous frame's.
     """
-    if is_extraction(scene):
-        return  # an extraction's own evaluation render, not a user's render
+    if is_extraction(scene) or oidn.is_denoising_scene(scene):
+        return  # our own evaluation or denoising render, not a user's render
     layers = enabled_view_layers(scene)
     if not layers:
         return
@@ -73,7 +73,8 @@ def render_pre(scene, _depsgraph=None) -> None:
     for view_layer in layers:
         t1 = time.perf_counter()
         try:
-            report = compute_frame(scene, view_layer, frame, arrays[view_layer.name], extraction_seconds)
+            with oidn.in_render():
+                report = compute_frame(scene, view_layer, frame, arrays[view_layer.name], extraction_seconds)
         except BaseException as exc:
             _fail(scene, [view_layer], frame, exc)
             continue
@@ -84,9 +85,11 @@ def render_pre(scene, _depsgraph=None) -> None:
 
 @persistent
 def render_end(scene, _depsgraph=None) -> None:
-    """A user's render finished or was cancelled: its evaluation copies go."""
-    if not is_extraction(scene):
+    """A user's render finished or was cancelled: its evaluation copies and what
+    Open Image Denoise kept during it go."""
+    if not (is_extraction(scene) or oidn.is_denoising_scene(scene)):
         remove_evaluation_copies()
+        oidn.remove_leftovers()
 
 
 HANDLERS = (("render_pre", render_pre), ("render_complete", render_end), ("render_cancel", render_end))

@@ -347,7 +347,54 @@ def smooth_lowpoly():
     return scene
 
 
+def closed_room():
+    """The camera inside a closed room (walls, floor and ceiling all around it, some behind
+    the camera) with furniture, AO distance 3: most of each point's hemisphere is
+    occluded by surfaces no screen-space buffer holds."""
+    scene = empty_file()
+    _ao_world(scene, 3.0)
+    size = (8.0, 6.0, 3.0)
+    for name, location, rotation, extent in (
+            ("Floor", (0, 0, 0), (0, 0, 0), (size[0], size[1])),
+            ("Ceiling", (0, 0, size[2]), (math.pi, 0, 0), (size[0], size[1])),
+            ("WallNorth", (0, size[1] / 2, size[2] / 2), (math.pi / 2, 0, 0), (size[0], size[2])),
+            ("WallSouth", (0, -size[1] / 2, size[2] / 2), (-math.pi / 2, 0, 0), (size[0], size[2])),
+            ("WallEast", (size[0] / 2, 0, size[2] / 2), (math.pi / 2, 0, -math.pi / 2), (size[1], size[2])),
+            ("WallWest", (-size[0] / 2, 0, size[2] / 2), (math.pi / 2, 0, math.pi / 2), (size[1], size[2]))):
+        link(scene, name, grid_mesh(name, 1, 1, extent), location=location, rotation=rotation)
+    table = primitive("cube", "Table", size=1.0, location=(0.5, 1.0, 0.75))
+    table.scale = (1.6, 0.9, 0.06)
+    for i, (x, y) in enumerate(((-0.2, 0.65), (1.2, 0.65), (-0.2, 1.35), (1.2, 1.35))):
+        leg = primitive("cube", f"Leg{i}", size=1.0, location=(x, y, 0.36))
+        leg.scale = (0.06, 0.06, 0.72)
+    primitive("cube", "Wardrobe", size=1.0, location=(-3.4, 2.4, 1.0), scale=(1.0, 1.0, 2.0))
+    primitive("uv_sphere", "Globe", smooth=True, radius=0.2, location=(0.6, 1.1, 0.98))
+    primitive("monkey", "Bust", smooth=True, location=(2.8, -1.5, 0.5), rotation=(0.2, 0, 2.2))
+    add_camera(scene, (2.6, -2.4, 1.6), (-0.5, 1.2, 0.8), lens=24)
+    return scene
+
+
+def dense_in_hall():
+    """A small dense model (a Suzanne subdivided to 31k triangles, half a metre tall) on
+    the floor of a 40 m hall beside a crate: the model's AO comes from triangles
+    packed into a few cells of a grid sized by the hall."""
+    scene = empty_file()
+    _ao_world(scene, 0.5)
+    link(scene, "HallFloor", grid_mesh("HallFloor", 1, 1, (40, 40)))
+    link(scene, "HallWall", grid_mesh("HallWall", 1, 1, (40, 8)), location=(0, 1.0, 4.0), rotation=(math.pi / 2, 0, 0))
+    bust = primitive("monkey", "DenseBust", smooth=True, location=(0.0, 0.4, 0.25), rotation=(0.5, 0, 0.3))
+    bust.scale = (0.3, 0.3, 0.3)
+    modifier = bust.modifiers.new("Subdivision", "SUBSURF")
+    modifier.levels = modifier.render_levels = 3
+    primitive("cube", "Crate", size=0.4, location=(0.55, 0.55, 0.2), rotation=(0, 0, 0.4))
+    add_camera(scene, (0.9, -1.2, 0.7), (0.1, 0.4, 0.25), lens=40)
+    return scene
+
+
 AO_SCENES = ("corner_room", "stairs_columns", "scanned", "instance_field", "thin_plates", "smooth_lowpoly")
+# Scenes unlike the AO scenes above (the presets and the denoiser were tuned on those):
+# a camera inside a closed room and a small dense model in a big hall.
+HELD_OUT_SCENES = ("closed_room", "dense_in_hall")
 
 
 SCENES = {
@@ -362,6 +409,8 @@ SCENES = {
     "instance_field": instance_field,
     "thin_plates": thin_plates,
     "smooth_lowpoly": smooth_lowpoly,
+    "closed_room": closed_room,
+    "dense_in_hall": dense_in_hall,
 }
 
 

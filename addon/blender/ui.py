@@ -46,6 +46,7 @@ def draw_settings(layout, settings, scene) -> None:
     sub.active = settings.use_custom_blur
     sub.prop(settings, "blur_radius", text="")
     col.prop(settings, "resolution")
+    col.prop(settings, "denoise")
 
     layout.prop(settings, "output_directory")
     if settings.enabled and not scene.render.use_lock_interface:

@@ -26,9 +26,59 @@ def slope(xs, ys) -> float:
     return float(np.polyfit(lx, ly, 1)[0]) if len(xs) > 1 else float("nan")
 
 
+# Cycles' own rows: raw, and denoised by Open Image Denoise as Blender's Denoise node
+# does (normal and albedo guides), each at the peer sample counts.
+PEERS = ("cycles", "cycles + oidn")
+
+
 def _order(rows):
     keys = list(dict.fromkeys((r["method"], r["point"]) for r in rows))
-    return sorted(keys, key=lambda k: k[0] == "cycles")
+    return sorted(keys, key=lambda k: k[0] in PEERS)
+
+
+def time_at_mae(peer_rows, mae: float) -> float | None:
+    """A peer's time at a given MAE, interpolated between its sample counts on log
+    time against log MAE (error falls as a power of samples); None outside the MAE
+    range its rows span (no extrapolation)."""
+    points = sorted((r["mae"], r["frame_s"]) for r in peer_rows if r["mae"] > 0 and r["frame_s"] > 0)
+    for (m0, t0), (m1, t1) in zip(points, points[1:]):
+        if m0 <= mae <= m1:
+            if m1 == m0:
+                return min(t0, t1)
+            f = (np.log(mae) - np.log(m0)) / (np.log(m1) - np.log(m0))
+            return float(np.exp(np.log(t0) + f * (np.log(t1) - np.log(t0))))
+    return None
+
+
+def equal_error_rows(rows) -> list[dict]:
+    """For each of our points on each scene: the peers' time at its MAE over its own
+    frame time (the speed-up at equal error), summarised over the scenes."""
+    out = []
+    for method, point in _order(rows):
+        if method in PEERS:
+            continue
+        entry = {"method": method, "point": point}
+        for peer in PEERS:
+            ratios = []
+            for r in rows:
+                if (r["method"], r["point"]) != (method, point):
+                    continue
+                t = time_at_mae([q for q in rows if q["method"] == peer and q["scene"] == r["scene"]], r["mae"])
+                ratios.append(None if t is None else t / r["frame_s"])
+            known = [x for x in ratios if x is not None]
+            entry[peer] = {"median": statistics.median(known) if known else None,
+                           "min": min(known) if known else None, "max": max(known) if known else None,
+                           "scenes": len(known), "of": len(ratios)}
+        if any(entry[peer]["scenes"] for peer in PEERS):
+            out.append(entry)
+    return out
+
+
+def _ratio(cell: dict) -> str:
+    if not cell["scenes"]:
+        return "outside the peer's range"
+    text = f"{cell['median']:,.1f}x ({cell['min']:,.1f}-{cell['max']:,.1f})"
+    return text + (f", {cell['scenes']} of {cell['of']} scenes" if cell["scenes"] < cell["of"] else "")
 
 
 def summary_rows(rows) -> list[dict]:
@@ -61,6 +111,15 @@ def markdown(report: dict) -> str:
         lines.append(f"| {s['method']} | {s['point']} | {s['mae']:.4f} | {s['bias']:+.4f} | {s['rmse']:.4f} | "
                      f"{s['rmse_vs_truth']:.4f} | {s['p99']:.3f} | {100 * s['share_over_0_1']:.1f}% | "
                      f"{_ms(s['frame_s'])} | {_ms(s['ao_s'])} | {'●' if (s['method'], s['point']) in fronts else ''} |")
+    peers = [peer for peer in PEERS if any(r["method"] == peer for r in rows)]
+    equal = equal_error_rows(rows) if peers else []
+    if equal:
+        lines += ["", "Speed-up at equal MAE, per scene (a peer's time at our MAE, interpolated between its sample "
+                  "counts, over our frame time): median (range over the scenes).", "",
+                  "| method | point | " + " | ".join(f"vs {peer}" for peer in peers) + " |",
+                  "|---|---|" + "---:|" * len(peers)]
+        for e in equal:
+            lines.append(f"| {e['method']} | {e['point']} | " + " | ".join(_ratio(e[peer]) for peer in peers) + " |")
     lines += ["", "| scene | triangles | AO distance | extraction ms | reference | reference noise (MAE) |",
               "|---|---:|---:|---:|---|---:|"]
     for s in scene_info:
@@ -121,7 +180,9 @@ def publish(report: dict, out_dir: Path) -> None:
     (docs / "bench.md").write_text(
         f"# AO methods against Cycles: `gilayers bench`\n\n{report['command']}\n\n"
         f"{w}x{h}. Machine: {machine_line(report)}.\n\n{markdown(report)}\n")
-    summary = markdown(report).split("\n\n")[0]
+    parts = markdown(report).split("\n\n")
+    # The summary table, and the speed-up at equal error where peers were measured.
+    summary = "\n\n".join(parts[:3] if parts[1].startswith("Speed-up") else parts[:1])
     block = (f"{README_BEGIN}\nMeasured with `{report['command']}` at {w}x{h} on {machine_line(report)}; "
              f"errors are means over the {len(report['scenes'])} scenes, times medians (frame: every pass with GL "
              f"work finished, read-back included; Cycles: its render time). Full tables, per scene and scaling: "

@@ -20,17 +20,21 @@ SHARED = {"ao_distance": "AO radius in scene units (default: the world's AO dist
 
 @dataclass(frozen=True)
 class Param:
-    default: float | int | bool
+    default: float | int | bool | str
     minimum: float | None = None
     maximum: float | None = None
     doc: str = ""
     choices: tuple | None = None  # when only some values make sense (e.g. resolutions)
 
-    def parse(self, key: str, value) -> float | int | bool:
+    def parse(self, key: str, value) -> float | int | bool | str:
         """Convert a CLI string (or a Python value) to this parameter's type, checked."""
         kind = type(self.default)
         try:
-            if kind is bool:
+            if kind is str:
+                if not isinstance(value, str):
+                    raise ValueError(value)
+                result = value
+            elif kind is bool:
                 if isinstance(value, str):
                     if value.lower() not in ("1", "0", "true", "false", "on", "off", "yes", "no"):
                         raise ValueError(value)
@@ -44,7 +48,7 @@ class Param:
                 result = float(value)
         except (TypeError, ValueError):
             raise GILayersError(f"{key}: expected {kind.__name__}, got {value!r}") from None
-        if kind is not bool:
+        if kind not in (bool, str):
             if not (result == result) or result in (float("inf"), float("-inf")):
                 raise GILayersError(f"{key}: expected a finite number, got {value!r}")
             if self.minimum is not None and result < self.minimum:

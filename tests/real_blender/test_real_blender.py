@@ -184,7 +184,7 @@ def test_gui_panel_and_compositor_node(shot):
     assert result["panel"] == {"registered": True, "space": "PROPERTIES", "context": "view_layer"}
     assert result["properties_context"] == "VIEW_LAYER"
     for widget in ("use_ao", "ao_method", "preset", "use_world_distance", "samples", "blur_radius",
-                   "resolution", "output_directory", "layer_depth"):
+                   "resolution", "denoise", "output_directory", "layer_depth"):
         assert widget in result["drawn"], widget
     assert result["operators"][:3] == ["gi_layers.render", "gi_layers.add_compositor_node", "gi_layers.multiply_ao"]
     assert result["render_invoke"] == ["RUNNING_MODAL"]  # the button's modal run, with progress

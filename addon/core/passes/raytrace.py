@@ -17,15 +17,15 @@ from typing import Callable
 
 import numpy as np
 
-from .. import gl
+from .. import denoise, gl
 from ..graph import Frame, Pass
 from ..params import Param
 from ..raytrace import grid as grid_build
 from ..raytrace.ao import SURFACE_TEXTURES, surface_targets, trace_ao_texture
 from ..raytrace.gpu import GridTextures
 from ..raytrace.triangles import flatten
-from .ao_common import SHARED_PARAMETERS, ao_layer_spec, camera_uniforms, finish_ao
-from .gbuffer import gbuffer_pixels, place_in_output, read_texture
+from .ao_common import ao_layer_spec, camera_uniforms
+from .gbuffer import gbuffer_pixels, place_in_output
 
 Box = tuple[np.ndarray, np.ndarray]
 # layer name -> (frame, box of visible points) -> box its rays can reach, or None: anywhere
@@ -63,6 +63,30 @@ def reach_of_ao(frame: Frame, visible: Box) -> Box:
 
 # Every ray pass's seed: its samples are scrambled per pixel and seed (common/sampling.glsl).
 RAY_SEED = Param(0, 0, 2**31 - 1, "decorrelates renders: the same seed gives the same noise")
+
+
+def denoised(frame: Frame, name: str, values: dict, image: np.ndarray,
+             luminance_stops: tuple[float, ...] = denoise.LUMINANCE_STOPS) -> np.ndarray:
+    """A ray-traced layer's (H, W, C) estimate in GL row order, denoised as its
+    ``denoise`` setting asks, guided by the surfaces the camera rays hit; the report
+    gets the mode and how far it moved the layer's mean (``denoise.mean_shift``)."""
+    mode = values["denoise"]
+    if mode == "off":
+        return image
+    surfaces = frame.resources["surfaces"]
+    size = surfaces["size"]
+    covered = np.frombuffer(surfaces["u_surface_position"].read(), np.float32).reshape(size[1], size[0], 4)[..., 3] > 0.5
+    if mode == "fast":
+        out = denoise.atrous(image, surfaces, denoise.camera_footprint(frame.scene.camera, size),
+                             int(values["denoise_iterations"]), luminance_stops)
+    else:
+        normal = np.frombuffer(surfaces["u_surface_normal"].read(), np.float32).reshape(size[1], size[0], 4)[..., :3]
+        out = denoise.quality(image, np.where(covered[..., None], normal, 0.0).astype(np.float32))
+    out = np.where(covered[..., None], out, image).astype(np.float32)
+    frame.notes.setdefault("denoise", {})[name] = {
+        "mode": mode, **({"iterations": int(values["denoise_iterations"])} if mode == "fast" else {}),
+        "mean_shift": round(denoise.mean_shift(image, out, covered), 6)}
+    return out
 
 
 class GridPass(Pass):
@@ -109,9 +133,9 @@ class SurfacesPass(Pass):
 
 
 class AORTPass(Pass):
-    """Unbiased by default (no blur): the reference the other methods are measured
-    against. ``blur_radius`` > 0 runs the screen-space methods' depth-aware bilateral
-    blur over it, trading a little bias at creases for far less noise per ray."""
+    """Unbiased with ``denoise=off``: the reference the other methods are measured
+    against. The denoised presets trade a small, reported bias at creases and contact
+    shadows for far less noise per ray (``core/denoise.py``)."""
 
     name = "ao_rt"
     needs = ("surfaces", "grid")
@@ -121,16 +145,13 @@ class AORTPass(Pass):
         "samples": Param(16, 1, 65536, "rays per pixel"),
         "batch": Param(8, 1, 256, "rays per pixel per draw (long draws can trip GPU watchdogs)"),
         "seed": RAY_SEED,
-        "blur_radius": Param(0, 0, 32, "bilateral blur taps each side (0: none, the unbiased estimate)"),
-        "blur_tolerance": SHARED_PARAMETERS["blur_tolerance"],
+        **denoise.DENOISE_PARAMETERS,
     }
-    # Measured on corner_room at 320x180 against 64-spp Cycles (noise floor 0.009 MAE):
-    # 4 rays + blur 3 reach 0.019 MAE (raw: 0.066), 16 rays + blur 3 0.014 (raw 0.028).
     presets = {
-        "low": {"samples": 4, "blur_radius": 3},
-        "medium": {"samples": 16, "blur_radius": 2},
-        "high": {"samples": 64, "blur_radius": 0},
-        "ultra": {"samples": 256, "blur_radius": 0},
+        "low": {"samples": 2, "denoise": "fast"},
+        "medium": {"samples": 4, "denoise": "fast"},
+        "high": {"samples": 64, "denoise": "off"},
+        "ultra": {"samples": 256, "denoise": "off"},
     }
 
     def run(self, frame: Frame) -> None:
@@ -140,12 +161,11 @@ class AORTPass(Pass):
         ao, release = trace_ao_texture(frame.resources["grid"], textures, surfaces["size"], int(values["samples"]),
                                        frame.ao_distance, int(values["seed"]), int(values["batch"]))
         try:
-            if int(values["blur_radius"]) > 0:
-                frame.resources["ao_rt"] = finish_ao(frame, "ao_rt", {"texture": ao}, 1.0, values)
-            else:
-                frame.resources["ao_rt"] = place_in_output(frame, read_texture(ao, 1), 0.0)
+            raw = np.frombuffer(ao.read(), np.float32).reshape(surfaces["size"][1], surfaces["size"][0], 1)
         finally:
             release()
+        ao = denoised(frame, "ao_rt", values, raw)
+        frame.resources["ao_rt"] = place_in_output(frame, np.clip(ao[::-1], 0.0, 1.0), 0.0)
 
 
 RAY_REACH["ao_rt"] = reach_of_ao

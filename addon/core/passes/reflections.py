@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import gl
+from .. import denoise, gl
 from ..graph import Frame, LayerSpec, Pass
 from ..params import Param
 from ..raytrace import lights as light_gpu
@@ -40,7 +40,7 @@ from ..raytrace.progressive import accumulate
 from ..scene import DEFAULT_ALBEDO
 from .ao_common import camera_uniforms
 from .gbuffer import place_in_output
-from .raytrace import RAY_REACH, RAY_SEED
+from .raytrace import RAY_REACH, RAY_SEED, denoised
 
 REFLECTION_SPEC = LayerSpec(
     "reflection_rt", "ReflectionRT", ("R", "G", "B"),
@@ -68,7 +68,7 @@ def triangle_shading(scene, triangles) -> np.ndarray:
 
 class ReflectionRTPass(Pass):
     name = "reflection_rt"
-    needs = ("grid",)
+    needs = ("grid", "surfaces")  # surfaces: the denoiser's guides
     makes = ("reflection_rt",)
     layers = (REFLECTION_SPEC,)
     parameters = {
@@ -76,9 +76,10 @@ class ReflectionRTPass(Pass):
         "max_depth": Param(8, 1, 64, "specular interfaces followed (the mirror, glass surfaces) before a path is cut"),
         "batch": Param(4, 1, 256, "samples per pixel per draw (long draws can trip GPU watchdogs)"),
         "seed": RAY_SEED,
+        **denoise.DENOISE_PARAMETERS,
     }
     presets = {
-        "low": {"samples": 4, "max_depth": 4},
+        "low": {"samples": 4, "max_depth": 4, "denoise": "fast"},
         "medium": {"samples": 16, "max_depth": 8},
         "high": {"samples": 64, "max_depth": 12},
         "ultra": {"samples": 256, "max_depth": 16},
@@ -109,6 +110,7 @@ class ReflectionRTPass(Pass):
             lights.release()
         counted = sums[..., 3:4]
         colour = np.divide(sums[..., :3], counted, out=np.zeros_like(sums[..., :3]), where=counted > 0)
+        colour = denoised(frame, "reflection_rt", values, colour.astype(np.float32), denoise.IMAGE_LUMINANCE_STOPS)
         frame.resources["reflection_rt"] = place_in_output(frame, colour[::-1].astype(np.float32), 0.0)
 
 

@@ -27,13 +27,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import denoise
 from ..graph import Frame, LayerSpec, Pass
 from ..params import Param
 from ..raytrace import lights as light_gpu
 from ..raytrace.ao import SURFACE_TEXTURES
 from ..raytrace.progressive import accumulate
 from .gbuffer import place_in_output
-from .raytrace import RAY_REACH, RAY_SEED
+from .raytrace import RAY_REACH, RAY_SEED, denoised
 
 SHADOW_SPEC = LayerSpec(
     "shadow_rt", "SHADOW_RT", ("V",),
@@ -58,12 +59,13 @@ class ShadowRTPass(Pass):
         "samples": Param(16, 1, 65536, "points sampled on each light per pixel (shadow rays per light)"),
         "batch": Param(8, 1, 256, "samples per pixel per draw (long draws can trip GPU watchdogs)"),
         "seed": RAY_SEED,
+        **denoise.DENOISE_PARAMETERS,
     }
     presets = {
-        "low": {"samples": 4},
-        "medium": {"samples": 16},
-        "high": {"samples": 64},
-        "ultra": {"samples": 256},
+        "low": {"samples": 2, "denoise": "fast"},
+        "medium": {"samples": 4, "denoise": "fast"},
+        "high": {"samples": 64, "denoise": "off"},
+        "ultra": {"samples": 256, "denoise": "off"},
     }
 
     def run(self, frame: Frame) -> None:
@@ -86,7 +88,7 @@ class ShadowRTPass(Pass):
                 )
             finally:
                 tex.release()
-            result = shadow_fraction(sums)
+            result = denoised(frame, "shadow_rt", values, shadow_fraction(sums)[..., None])[..., 0]
         frame.resources["shadow_rt"] = place_in_output(frame, result[::-1, :, None], 0.0)
         frame.notes["shadow_rt"] = {"lights": lights.count, "shadow_casting": int(lights.cast_shadow.sum())}
 

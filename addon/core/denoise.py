@@ -1,0 +1,170 @@
+"""Denoising of ray-traced layers and bakes: the same error from a tenth of the rays.
+
+A ray-traced layer at 1-4 rays per texel is noise around an unbiased mean; most of
+that noise can be averaged away over neighbours that lie on the same surface, because
+AO, shadows and indirect light vary smoothly along a surface and jump only where the
+geometry does (an edge, a crease, another object in front). The guides are the
+surface samples the rays left from (``raytrace/surfaces.glsl``), so the filter sees
+exactly the geometry the estimate was made on, on screen and in a UV layout alike.
+
+``fast`` is an edge-avoiding a-trous wavelet filter (Dammertz et al. 2010) with SVGF's
+edge stops (Schied et al. 2017): a spatial variance estimate, then ``iterations``
+levels of a 5x5 kernel whose holes double per level (``shaders/denoise/``).
+``quality`` hands the layer to Intel Open Image Denoise, where the host provides it
+(Blender's compositor Denoise node: ``QUALITY_DENOISER``).
+
+The filter is a weighted mean, so it is exact on constant signals (an unoccluded
+floor stays exactly 1) and adds bias only where the true signal curves within its
+support; ``mean_shift`` measures how far it moved the mean of a layer, which for an
+unbiased input estimates the bias it added on average.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from . import gl
+from .errors import GILayersError
+from .params import Param
+
+MODES = ("off", "fast", "quality")
+DENOISE_PARAMETERS = {
+    "denoise": Param("off", doc="denoiser: off (the raw, unbiased estimate), fast (edge-aware a-trous, GLSL) "
+                     "or quality (Open Image Denoise, in Blender)", choices=MODES),
+    "denoise_iterations": Param(4, 1, 8, "fast denoiser: a-trous levels (the support doubles per level: 4 spans 61 texels)"),
+}
+
+# The luminance stop's width per a-trous level, in standard deviations of the local
+# noise (SVGF's sigma_l = 4); 0: none. None on the first level (atrous.frag says why).
+LUMINANCE_STOPS = (0.0, 0.0, 4.0)
+# A signal with edges the guides do not hold (a mirror image of other objects) stops at
+# luminance on every level.
+IMAGE_LUMINANCE_STOPS = (4.0,)
+
+# (image (H, W, C) float32, normal (H, W, 3) guide or None) -> denoised image; set by the
+# host that can run Open Image Denoise (the Blender side), None where none can.
+QUALITY_DENOISER: Callable[[np.ndarray, np.ndarray | None], np.ndarray] | None = None
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """World size of one texel: ``constant + per_depth * planar depth``. A perspective
+    camera has ``per_depth`` = the view plane's width per pixel; orthographic cameras
+    and bakes a constant. ``stretch_limit`` > 0 rejects neighbours farther apart on
+    the object than that many times their distance in texels (UV islands side by
+    side in an image); 0 on screen."""
+
+    constant: float
+    per_depth: float = 0.0
+    stretch_limit: float = 0.0
+
+    def uniforms(self) -> dict:
+        return {"u_footprint": (float(self.constant), float(self.per_depth)), "u_stretch_limit": float(self.stretch_limit)}
+
+
+def camera_footprint(camera, size: tuple[int, int]) -> Footprint:
+    left, right, _, _ = camera.window_viewplane()
+    per_pixel = (right - left) / size[0]
+    if camera.projection == "ORTHO":
+        return Footprint(per_pixel)
+    return Footprint(0.0, per_pixel)
+
+
+def _target(size):
+    ctx = gl.context()
+    tex = ctx.texture(size, 4, dtype="f4")
+    tex.filter = (ctx.NEAREST, ctx.NEAREST)
+    return tex, ctx.framebuffer(color_attachments=[tex])
+
+
+def atrous_texture(signal, components: int, guides: dict, size: tuple[int, int], footprint: Footprint,
+                   iterations: int, luminance_stops: tuple[float, ...] = LUMINANCE_STOPS):
+    """The fast denoiser on the GPU: ``signal`` a texture holding the layer in r (one
+    component) or rgb (three), ``guides`` the ``u_surface_position`` and
+    ``u_surface_normal`` textures of the same size. Returns (RGBA32F texture: rgb the
+    denoised signal, a its remaining variance; a function releasing it).
+    ``luminance_stops``: per level, as ``LUMINANCE_STOPS`` (the last repeats)."""
+    targets = [_target(size), _target(size)]
+
+    def release():
+        for tex, fbo in targets:
+            fbo.release()
+            tex.release()
+
+    try:
+        textures = {"u_surface_position": guides["u_surface_position"], "u_surface_normal": guides["u_surface_normal"]}
+        uniforms = footprint.uniforms()
+        gl.fullscreen("denoise/variance.frag", targets[0][1], {"u_signal": signal, **textures},
+                      {**uniforms, "u_components": int(components)})
+        current = 0
+        for level in range(int(iterations)):
+            gl.fullscreen("denoise/atrous.frag", targets[1 - current][1],
+                          {"u_signal": targets[current][0], **textures}, {**uniforms, "u_step": 1 << level, 
+                           "u_sigma_luminance": luminance_stops[min(level, len(luminance_stops) - 1)]})
+            current = 1 - current
+    except Exception:
+        release()
+        raise
+    return targets[current][0], release
+
+
+def upload_guides(position: np.ndarray, normal: np.ndarray):
+    """Guide textures from arrays: ``position`` (H, W, 4) xyz + 1 where there is a
+    surface, ``normal`` (H, W, 3 or 4) unit normals, in the image's row order. Returns
+    (guides for ``atrous``, a function releasing them)."""
+    ctx = gl.context()
+    h, w = position.shape[:2]
+    textures = {}
+    for name, data in (("u_surface_position", position), ("u_surface_normal", normal)):
+        data = np.ascontiguousarray(data, dtype=np.float32)
+        if data.shape[2] == 3:
+            data = np.concatenate([data, np.zeros((h, w, 1), np.float32)], axis=2)
+        tex = ctx.texture((w, h), 4, data.tobytes(), dtype="f4")
+        tex.filter = (ctx.NEAREST, ctx.NEAREST)
+        textures[name] = tex
+
+    def release():
+        for tex in textures.values():
+            tex.release()
+
+    return textures, release
+
+
+def atrous(image: np.ndarray, guides: dict, footprint: Footprint, iterations: int,
+           luminance_stops: tuple[float, ...] = LUMINANCE_STOPS) -> np.ndarray:
+    """The fast denoiser on an (H, W, C) float32 array (C 1 or 3) in the guides' row
+    order; returns the same shape."""
+    image = np.ascontiguousarray(image, dtype=np.float32)
+    h, w, components = image.shape
+    if components not in (1, 3):
+        raise ValueError(f"denoise: expected 1 or 3 channels, got {components}")
+    ctx = gl.context()
+    upload = ctx.texture((w, h), components, image.tobytes(), dtype="f4")
+    upload.filter = (ctx.NEAREST, ctx.NEAREST)
+    try:
+        texture, release = atrous_texture(upload, components, guides, (w, h), footprint, iterations, luminance_stops)
+        try:
+            out = np.frombuffer(texture.read(), np.float32).reshape(h, w, 4)[..., :components].copy()
+        finally:
+            release()
+    finally:
+        upload.release()
+    return out
+
+
+def quality(image: np.ndarray, normal: np.ndarray | None) -> np.ndarray:
+    """Open Image Denoise through the host, or one clear error where there is none."""
+    if QUALITY_DENOISER is None:
+        raise GILayersError("denoise=quality needs Open Image Denoise, which only Blender provides here; "
+                            "run inside Blender (or the bpy module), or use denoise=fast")
+    return QUALITY_DENOISER(image, normal)
+
+
+def mean_shift(raw: np.ndarray, denoised: np.ndarray, covered: np.ndarray) -> float:
+    """How far denoising moved the layer's mean over the covered texels."""
+    if not covered.any():
+        return 0.0
+    return float(np.mean(denoised[covered], dtype=np.float64) - np.mean(raw[covered], dtype=np.float64))

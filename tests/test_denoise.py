@@ -1,0 +1,227 @@
+"""The fast denoiser (``core/denoise.py``, ``shaders/denoise/``), on synthetic surfaces.
+
+The GLSL filter is checked against a float64 numpy transcription of the same method
+(SVGF's spatial variance, edge-avoiding a-trous levels), so every Blender version in CI
+runs the same filter; then its properties: exact on constants, no transfer across a
+depth step or between two objects, bias on a noisy ramp within what the method allows.
+"""
+
+import numpy as np
+import pytest
+
+from addon.core import denoise, gl
+
+SIGMA_PLANE, SIGMA_NORMAL = 1.0, 128.0  # edge_stops.glsl
+KERNEL = (3 / 8, 1 / 4, 1 / 16)  # the B3 spline, atrous.frag
+
+
+def plane_surface(w, h, depth, normal=(0.0, 0.0, 1.0), footprint=0.01):
+    """Positions of pixels on a camera-facing orthographic view: x, y from the pixel,
+    z = -depth (per pixel array or scalar), w = 1."""
+    x, y = np.meshgrid((np.arange(w) + 0.5) * footprint, (np.arange(h) + 0.5) * footprint)
+    depth = np.broadcast_to(np.asarray(depth, np.float64), (h, w))
+    position = np.stack([x, y, -depth, np.ones_like(x)], axis=-1).astype(np.float32)
+    normal = np.broadcast_to(np.asarray(normal, np.float32), (h, w, 3)).copy()
+    return position, normal
+
+
+def run_fast(image, position, normal, footprint=denoise.Footprint(0.01), iterations=4):
+    with gl.current():
+        guides, release = denoise.upload_guides(position, normal)
+        try:
+            return denoise.atrous(image, guides, footprint, iterations)
+        finally:
+            release()
+
+
+def luminance(c):
+    return c @ np.array([0.2126, 0.7152, 0.0722])
+
+
+def geometry_weight(pc, nc, fc, pq, nq, offset, stretch):
+    d = pq - pc
+    span = fc * offset
+    if stretch > 0 and np.linalg.norm(d) > stretch * span + fc:
+        return 0.0
+    return np.exp(-abs(d @ nc) / (SIGMA_PLANE * span)) * max(nc @ nq, 0.0) ** SIGMA_NORMAL
+
+
+def reference_fast(image, position, normal, footprint: denoise.Footprint, iterations):
+    """The filter in float64, loop by loop, as the shaders define it."""
+    h, w, c = image.shape
+    rgb = np.repeat(image, 3, axis=2) if c == 1 else image.astype(np.float64)
+    p, n, valid = position[..., :3].astype(np.float64), normal[..., :3].astype(np.float64), position[..., 3] > 0.5
+    fp = footprint.constant + footprint.per_depth * np.abs(p[..., 2])
+    lum = luminance(rgb)
+    var = np.zeros((h, w))
+    for y in range(h):
+        for x in range(w):
+            if not valid[y, x]:
+                continue
+            sw, sl, sl2 = 1.0, lum[y, x], lum[y, x] ** 2
+            for dy in range(-3, 4):
+                for dx in range(-3, 4):
+                    qy, qx = y + dy, x + dx
+                    if (dx, dy) == (0, 0) or not (0 <= qy < h and 0 <= qx < w) or not valid[qy, qx]:
+                        continue
+                    wt = geometry_weight(p[y, x], n[y, x], fp[y, x], p[qy, qx], n[qy, qx], np.hypot(dx, dy),
+                                         footprint.stretch_limit)
+                    sw += wt; sl += wt * lum[qy, qx]; sl2 += wt * lum[qy, qx] ** 2
+            var[y, x] = max(sl2 / sw - (sl / sw) ** 2, 0.0)
+    for level in range(iterations):
+        step = 1 << level
+        sigma_l = denoise.LUMINANCE_STOPS[min(level, len(denoise.LUMINANCE_STOPS) - 1)]
+        out_rgb, out_var = rgb.copy(), var.copy()
+        lum = luminance(rgb)
+        for y in range(h):
+            for x in range(w):
+                if not valid[y, x]:
+                    continue
+                vs, vw = var[y, x] * 0.25, 0.25
+                for dy in (-1, 0, 1):
+                    for dx in (-1, 0, 1):
+                        qy, qx = y + dy, x + dx
+                        if (dx, dy) == (0, 0) or not (0 <= qy < h and 0 <= qx < w) or not valid[qy, qx]:
+                            continue
+                        k = (0.5 if dx == 0 else 0.25) * (0.5 if dy == 0 else 0.25) * geometry_weight(
+                            p[y, x], n[y, x], fp[y, x], p[qy, qx], n[qy, qx], np.hypot(dx, dy), footprint.stretch_limit)
+                        vs += k * var[qy, qx]; vw += k
+                scale = sigma_l * np.sqrt(vs / vw) + 1e-6
+                k0 = KERNEL[0] ** 2
+                s, sw, sv = rgb[y, x] * k0, k0, var[y, x] * k0 * k0
+                for dy in range(-2, 3):
+                    for dx in range(-2, 3):
+                        qy, qx = y + dy * step, x + dx * step
+                        if (dx, dy) == (0, 0) or not (0 <= qy < h and 0 <= qx < w) or not valid[qy, qx]:
+                            continue
+                        wt = KERNEL[abs(dx)] * KERNEL[abs(dy)] * geometry_weight(
+                            p[y, x], n[y, x], fp[y, x], p[qy, qx], n[qy, qx], np.hypot(dx, dy) * step,
+                            footprint.stretch_limit)
+                        if sigma_l > 0:
+                            wt *= np.exp(-abs(lum[y, x] - lum[qy, qx]) / scale)
+                        s = s + wt * rgb[qy, qx]; sw += wt; sv += wt * wt * var[qy, qx]
+                out_rgb[y, x], out_var[y, x] = s / sw, sv / (sw * sw)
+        rgb, var = out_rgb, out_var
+    return rgb[..., :c] if c == 3 else rgb[..., :1]
+
+
+def test_the_shaders_compute_the_method():
+    """A small scene with everything the stops react to (a depth step, a crease, a
+    hole with no surface, a slanted part, noise), against the float64 transcription."""
+    rng = np.random.default_rng(1)
+    w, h = 24, 18
+    depth = np.where(np.arange(w)[None, :] < 12, 2.0, 2.0 + 0.02 * np.arange(w)[None, :])
+    depth = np.where(np.arange(h)[:, None] < 6, depth, depth + 0.5)
+    position, normal = plane_surface(w, h, depth)
+    normal[:, 18:] = (0.0, 0.6, 0.8)
+    position[2:4, 3:5, 3] = 0.0
+    image = rng.random((h, w, 3)).astype(np.float32)
+    footprint = denoise.Footprint(0.002, 0.004, 3.0)
+    ours = run_fast(image, position, normal, footprint, iterations=3)
+    expected = reference_fast(image, position, normal, footprint, iterations=3)
+    valid = position[..., 3] > 0.5
+    np.testing.assert_allclose(ours[valid], expected[valid], rtol=2e-4, atol=2e-5)
+    np.testing.assert_array_equal(ours[~valid], image[~valid])  # holes pass through untouched
+
+
+@pytest.mark.parametrize("value", [1.0, 0.0, 0.37])
+def test_a_constant_stays_that_constant(value):
+    """An unoccluded floor stays exactly 1, a fully occluded one exactly 0; any other
+    constant within float32 rounding."""
+    position, normal = plane_surface(64, 48, 3.0)
+    normal[:, 32:] = (0.0, 0.6, 0.8)
+    image = np.full((48, 64, 1), value, np.float32)
+    out = run_fast(image, position, normal)
+    if value in (0.0, 1.0):
+        assert np.all(out == value)
+    else:
+        np.testing.assert_allclose(out, value, rtol=1e-6)
+
+
+def noisy(truth, rng, rays=1):
+    """Means of ``rays`` Bernoulli draws with the truth's probability: 1-ray AO noise."""
+    return (rng.random(truth.shape + (rays,)) < truth[..., None]).mean(axis=-1).astype(np.float32)[..., None]
+
+
+def test_no_transfer_across_a_depth_step():
+    """Left half a near plane whose truth is 0.2, right half a far plane at 0.9: texels
+    two pixels from the step keep their own side's value."""
+    rng = np.random.default_rng(2)
+    w, h = 96, 64
+    near = np.arange(w)[None, :] < w // 2
+    position, normal = plane_surface(w, h, np.where(near, 2.0, 4.0))
+    truth = np.where(near, 0.2, 0.9) * np.ones((h, w))
+    out = run_fast(noisy(truth, rng, 2), position, normal)[..., 0]
+    band = slice(w // 2 - 3, w // 2 - 1), slice(w // 2 + 1, w // 2 + 3)
+    assert abs(out[:, band[0]].mean() - 0.2) < 0.02, out[:, band[0]].mean()
+    assert abs(out[:, band[1]].mean() - 0.9) < 0.02, out[:, band[1]].mean()
+
+
+def test_no_transfer_between_two_objects():
+    """A box face (facing the camera) standing on a floor seen from above at the same
+    depth where they meet: nothing of the box's dark AO reaches the floor's texels."""
+    rng = np.random.default_rng(3)
+    w, h = 96, 64
+    box = np.broadcast_to(np.arange(h)[:, None] >= h // 2, (h, w))
+    position, normal = plane_surface(w, h, 3.0)
+    normal[~box] = (0.0, 0.70710677, 0.70710677)  # the floor, seen at 45 degrees; the box's face faces the camera
+    truth = np.where(box, 0.3, 1.0)
+    out = run_fast(noisy(truth, rng, 1), position, normal)[..., 0]
+    floor = ~box & (np.arange(h)[:, None] >= h // 2 - 3)
+    assert abs(out[floor].mean() - 1.0) < 0.01, out[floor].mean()
+    assert np.all(out[~box] == 1.0)  # every floor sample is 1: exactly 1 after
+
+
+def test_bias_on_a_noisy_ramp_is_within_the_methods_bound():
+    """A linear ramp along a plane (AO rising away from a wall), one ray per texel:
+    the symmetric kernel keeps a linear signal, so away from the image border the
+    denoised mean may differ from the truth's by its own noise only, and the error per
+    texel falls by far more than the 1-ray noise."""
+    rng = np.random.default_rng(4)
+    w, h = 256, 128
+    position, normal = plane_surface(w, h, 3.0)
+    truth = np.broadcast_to(0.2 + 0.6 * np.arange(w)[None, :] / (w - 1), (h, w))
+    raw = noisy(truth, rng, 1)
+    out = run_fast(raw, position, normal)[..., 0]
+    inner = (slice(32, h - 32), slice(32, w - 32))
+    d = (out - truth)[inner]
+    raw_error = np.abs(raw[..., 0] - truth)[inner].mean()
+    assert np.abs(d).mean() < raw_error / 8, (np.abs(d).mean(), raw_error)
+    # The mean of d has the standard error of the raw mean over the support (at most the
+    # raw per-texel sigma over sqrt(texels / support)); 4 of those bound the bias.
+    sigma = np.sqrt((truth * (1 - truth))[inner].mean())
+    support = 61 * 61
+    bound = 4 * sigma / np.sqrt(d.size / support)
+    assert abs(d.mean()) < bound, (d.mean(), bound)
+    # per column (a fixed truth): no systematic tilt of the ramp
+    columns = d.mean(axis=0)
+    assert np.abs(columns).max() < 0.05, np.abs(columns).max()
+
+
+def test_stretch_limit_keeps_islands_apart():
+    """Texels side by side in an image but far apart on the object (two UV islands)
+    never mix when the stretch limit is set: the left island comes out as if the right
+    one were not there. Without the limit (on screen) the coplanar layout is averaged."""
+    rng = np.random.default_rng(5)
+    w, h = 64, 32
+    position, normal = plane_surface(w, h, 1.0)
+    right = np.broadcast_to(np.arange(w)[None, :] >= w // 2, (h, w))
+    position[..., 0] = np.where(right, position[..., 0] + 50.0, position[..., 0])  # the second island elsewhere
+    image = noisy(np.where(right, 0.9, 0.3), rng, 2)
+    limit = denoise.Footprint(0.01, 0.0, 3.0)
+    apart = run_fast(image, position, normal, limit)[..., 0]
+    alone_position = position.copy()
+    alone_position[right, 3] = 0.0
+    alone = run_fast(image, alone_position, normal, limit)[..., 0]
+    np.testing.assert_allclose(apart[~right], alone[~right], atol=1e-5)
+    mixed = run_fast(image, position, normal, denoise.Footprint(0.01, 0.0, 0.0))[..., 0]
+    edge = (slice(None), slice(w // 2 - 2, w // 2))
+    assert mixed[edge].mean() > alone[edge].mean() + 0.1  # what the limit prevents
+
+
+def test_the_quality_mode_says_what_it_needs_without_a_host(monkeypatch):
+    from addon.core.errors import GILayersError
+
+    monkeypatch.setattr(denoise, "QUALITY_DENOISER", None)
+    with pytest.raises(GILayersError, match="Open Image Denoise"):
+        denoise.quality(np.zeros((4, 4, 1), np.float32), None)
