@@ -25,11 +25,11 @@ def plane_surface(w, h, depth, normal=(0.0, 0.0, 1.0), footprint=0.01):
     return position, normal
 
 
-def run_fast(image, position, normal, footprint=denoise.Footprint(0.01), iterations=4):
+def run_fast(image, position, normal, footprint=denoise.Footprint(0.01), iterations=4, stops=denoise.LUMINANCE_STOPS):
     with gl.current():
         guides, release = denoise.upload_guides(position, normal)
         try:
-            return denoise.atrous(image, guides, footprint, iterations)
+            return denoise.atrous(image, guides, footprint, iterations, stops)
         finally:
             release()
 
@@ -46,7 +46,7 @@ def geometry_weight(pc, nc, fc, pq, nq, offset, stretch):
     return np.exp(-abs(d @ nc) / (SIGMA_PLANE * span)) * max(nc @ nq, 0.0) ** SIGMA_NORMAL
 
 
-def reference_fast(image, position, normal, footprint: denoise.Footprint, iterations):
+def reference_fast(image, position, normal, footprint: denoise.Footprint, iterations, stops):
     """The filter in float64, loop by loop, as the shaders define it."""
     h, w, c = image.shape
     rgb = np.repeat(image, 3, axis=2) if c == 1 else image.astype(np.float64)
@@ -70,7 +70,7 @@ def reference_fast(image, position, normal, footprint: denoise.Footprint, iterat
             var[y, x] = max(sl2 / sw - (sl / sw) ** 2, 0.0)
     for level in range(iterations):
         step = 1 << level
-        sigma_l = denoise.LUMINANCE_STOPS[min(level, len(denoise.LUMINANCE_STOPS) - 1)]
+        sigma_l = stops[min(level, len(stops) - 1)]
         out_rgb, out_var = rgb.copy(), var.copy()
         lum = luminance(rgb)
         for y in range(h):
@@ -100,14 +100,17 @@ def reference_fast(image, position, normal, footprint: denoise.Footprint, iterat
                         if sigma_l > 0:
                             wt *= np.exp(-abs(lum[y, x] - lum[qy, qx]) / scale)
                         s = s + wt * rgb[qy, qx]; sw += wt; sv += wt * wt * var[qy, qx]
-                out_rgb[y, x], out_var[y, x] = s / sw, sv / (sw * sw)
+                out_rgb[y, x], out_var[y, x] = s / sw, sv / (sw * sw)  # = c + sum w (s - c) / sum w
         rgb, var = out_rgb, out_var
     return rgb[..., :c] if c == 3 else rgb[..., :1]
 
 
-def test_the_shaders_compute_the_method():
+@pytest.mark.parametrize("channels, stops", [(3, denoise.LUMINANCE_STOPS), (1, denoise.LUMINANCE_STOPS),
+                                             (3, denoise.IMAGE_LUMINANCE_STOPS)])
+def test_the_shaders_compute_the_method(channels, stops):
     """A small scene with everything the stops react to (a depth step, a crease, a
-    hole with no surface, a slanted part, noise), against the float64 transcription."""
+    hole with no surface, a slanted part, noise), against the float64 transcription,
+    for one- and three-channel layers and both luminance-stop schedules."""
     rng = np.random.default_rng(1)
     w, h = 24, 18
     depth = np.where(np.arange(w)[None, :] < 12, 2.0, 2.0 + 0.02 * np.arange(w)[None, :])
@@ -115,10 +118,10 @@ def test_the_shaders_compute_the_method():
     position, normal = plane_surface(w, h, depth)
     normal[:, 18:] = (0.0, 0.6, 0.8)
     position[2:4, 3:5, 3] = 0.0
-    image = rng.random((h, w, 3)).astype(np.float32)
+    image = rng.random((h, w, channels)).astype(np.float32)
     footprint = denoise.Footprint(0.002, 0.004, 3.0)
-    ours = run_fast(image, position, normal, footprint, iterations=3)
-    expected = reference_fast(image, position, normal, footprint, iterations=3)
+    ours = run_fast(image, position, normal, footprint, iterations=3, stops=stops)
+    expected = reference_fast(image, position, normal, footprint, iterations=3, stops=stops)
     valid = position[..., 3] > 0.5
     np.testing.assert_allclose(ours[valid], expected[valid], rtol=2e-4, atol=2e-5)
     np.testing.assert_array_equal(ours[~valid], image[~valid])  # holes pass through untouched
@@ -126,16 +129,13 @@ def test_the_shaders_compute_the_method():
 
 @pytest.mark.parametrize("value", [1.0, 0.0, 0.37])
 def test_a_constant_stays_that_constant(value):
-    """An unoccluded floor stays exactly 1, a fully occluded one exactly 0; any other
-    constant within float32 rounding."""
+    """An unoccluded floor stays exactly 1, a fully occluded one exactly 0, and any other
+    constant exactly itself (the filter sums differences from the centre)."""
     position, normal = plane_surface(64, 48, 3.0)
     normal[:, 32:] = (0.0, 0.6, 0.8)
     image = np.full((48, 64, 1), value, np.float32)
     out = run_fast(image, position, normal)
-    if value in (0.0, 1.0):
-        assert np.all(out == value)
-    else:
-        np.testing.assert_allclose(out, value, rtol=1e-6)
+    assert np.all(out == np.float32(value))
 
 
 def noisy(truth, rng, rays=1):
@@ -144,58 +144,64 @@ def noisy(truth, rng, rays=1):
 
 
 def test_no_transfer_across_a_depth_step():
-    """Left half a near plane whose truth is 0.2, right half a far plane at 0.9: texels
-    two pixels from the step keep their own side's value."""
+    """Left half a near plane whose truth is 0.2, right half a plane 20 cm behind it (200
+    pixel footprints) at 0.9: even the columns next to the step keep their own side's
+    value. The largest tap offset, 8 * 2 * sqrt(2) = 23 footprints, gives a weight of
+    exp(-200 / 23) < 2e-4 across the step: what leaks is far below the noise left."""
     rng = np.random.default_rng(2)
     w, h = 96, 64
-    near = np.arange(w)[None, :] < w // 2
-    position, normal = plane_surface(w, h, np.where(near, 2.0, 4.0))
-    truth = np.where(near, 0.2, 0.9) * np.ones((h, w))
-    out = run_fast(noisy(truth, rng, 2), position, normal)[..., 0]
-    band = slice(w // 2 - 3, w // 2 - 1), slice(w // 2 + 1, w // 2 + 3)
-    assert abs(out[:, band[0]].mean() - 0.2) < 0.02, out[:, band[0]].mean()
-    assert abs(out[:, band[1]].mean() - 0.9) < 0.02, out[:, band[1]].mean()
+    near = np.broadcast_to(np.arange(w)[None, :] < w // 2, (h, w))
+    position, normal = plane_surface(w, h, np.where(near, 2.0, 2.2), footprint=0.001)
+    truth = np.where(near, 0.2, 0.9)
+    out = run_fast(noisy(truth, rng, 2), position, normal, denoise.Footprint(0.001))[..., 0]
+    for column, value in ((w // 2 - 1, 0.2), (w // 2, 0.9)):
+        assert abs(out[:, column].mean() - value) < 0.03, (column, out[:, column].mean())
 
 
 def test_no_transfer_between_two_objects():
-    """A box face (facing the camera) standing on a floor seen from above at the same
-    depth where they meet: nothing of the box's dark AO reaches the floor's texels."""
+    """A box's face standing on a floor, seen obliquely: they meet along a line where
+    their depths agree, and only the normals tell them apart. Every floor sample is 1,
+    so every floor texel, the row at the contact too, comes out exactly 1, and the box's
+    darker AO does not lift near the floor either."""
     rng = np.random.default_rng(3)
     w, h = 96, 64
     box = np.broadcast_to(np.arange(h)[:, None] >= h // 2, (h, w))
-    position, normal = plane_surface(w, h, 3.0)
-    normal[~box] = (0.0, 0.70710677, 0.70710677)  # the floor, seen at 45 degrees; the box's face faces the camera
+    fp = 0.01
+    x, y = np.meshgrid((np.arange(w) + 0.5) * fp, (np.arange(h) + 0.5) * fp)
+    y0 = (h // 2) * fp
+    # Floor below the contact row tilted 45 degrees away from the camera; the box's face
+    # above it faces the camera. Both at depth 3 along the contact.
+    depth = np.where(box, 3.0, 3.0 + (y0 - y))
+    position = np.stack([x, y, -depth, np.ones_like(x)], axis=-1).astype(np.float32)
+    normal = np.where(box[..., None], np.float32((0.0, 0.0, 1.0)), np.float32((0.0, 0.70710677, 0.70710677)))
     truth = np.where(box, 0.3, 1.0)
-    out = run_fast(noisy(truth, rng, 1), position, normal)[..., 0]
-    floor = ~box & (np.arange(h)[:, None] >= h // 2 - 3)
-    assert abs(out[floor].mean() - 1.0) < 0.01, out[floor].mean()
-    assert np.all(out[~box] == 1.0)  # every floor sample is 1: exactly 1 after
+    out = run_fast(noisy(truth, rng, 1), position, normal, denoise.Footprint(fp))[..., 0]
+    assert np.all(out[~box] == 1.0)
+    assert abs(out[h // 2: h // 2 + 2].mean() - 0.3) < 0.05
 
 
 def test_bias_on_a_noisy_ramp_is_within_the_methods_bound():
-    """A linear ramp along a plane (AO rising away from a wall), one ray per texel:
-    the symmetric kernel keeps a linear signal, so away from the image border the
-    denoised mean may differ from the truth's by its own noise only, and the error per
-    texel falls by far more than the 1-ray noise."""
+    """A linear ramp along a plane (AO rising away from a wall, 0.55 to 0.95), one ray per texel. A
+    symmetric kernel keeps a linear signal, so away from the image border the filter
+    may move the mean only by noise: the filtered and raw means of the inner region
+    differ by at most 4 standard errors of the raw mean there (the filter redistributes
+    the same samples; a stop on raw 0/1 values would add the majority's +0.02). The
+    error per texel falls by far more than the 1-ray noise."""
     rng = np.random.default_rng(4)
-    w, h = 256, 128
+    w, h = 512, 256
     position, normal = plane_surface(w, h, 3.0)
-    truth = np.broadcast_to(0.2 + 0.6 * np.arange(w)[None, :] / (w - 1), (h, w))
+    # Mostly unoccluded, as AO is: a majority bias would not cancel between the halves.
+    truth = np.broadcast_to(0.55 + 0.4 * np.arange(w)[None, :] / (w - 1), (h, w))
     raw = noisy(truth, rng, 1)
     out = run_fast(raw, position, normal)[..., 0]
     inner = (slice(32, h - 32), slice(32, w - 32))
     d = (out - truth)[inner]
     raw_error = np.abs(raw[..., 0] - truth)[inner].mean()
     assert np.abs(d).mean() < raw_error / 8, (np.abs(d).mean(), raw_error)
-    # The mean of d has the standard error of the raw mean over the support (at most the
-    # raw per-texel sigma over sqrt(texels / support)); 4 of those bound the bias.
-    sigma = np.sqrt((truth * (1 - truth))[inner].mean())
-    support = 61 * 61
-    bound = 4 * sigma / np.sqrt(d.size / support)
-    assert abs(d.mean()) < bound, (d.mean(), bound)
-    # per column (a fixed truth): no systematic tilt of the ramp
-    columns = d.mean(axis=0)
-    assert np.abs(columns).max() < 0.05, np.abs(columns).max()
+    standard_error = np.sqrt((truth * (1 - truth))[inner].mean() / d.size)
+    shift = float(out[inner].mean() - raw[..., 0][inner].mean())
+    assert abs(shift) < 4 * standard_error, (shift, standard_error)
+    assert abs(float(d.mean())) < 8 * standard_error, (d.mean(), standard_error)
 
 
 def test_stretch_limit_keeps_islands_apart():

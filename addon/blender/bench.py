@@ -50,7 +50,7 @@ import numpy as np
 from ..core import exr, gl
 from ..core.compare import COVERED_BELOW, ao_errors, silhouettes, split_noise_mae
 from ..core.errors import GILayersError
-from ..core.bench_report import machine_line, markdown, plot, publish  # machine_line: for scripts/tune_ao.py
+from ..core.bench_report import PEERS, machine_line, markdown, plot, publish  # machine_line: for scripts/tune_ao.py
 from ..core.figures import error_colors, labelled_grid
 from ..core.params import PRESET_NAMES
 from ..core.passes import GRAPH
@@ -306,6 +306,8 @@ def oidn_peer(ao: np.ndarray, normal: np.ndarray, depth: np.ndarray) -> tuple[np
     colour); returns the denoised AO and the node's time (measured, never cached)."""
     covered = (depth < COVERED_BELOW)[..., None]
     albedo = np.where(covered, np.float32(1.0), np.float32(0.0)) * np.ones((1, 1, 3), np.float32)
+    if not oidn.available():  # its probe is a render of its own: not the node's time
+        raise GILayersError("this Blender's Denoise node does not denoise: run with --no-oidn-peers")
     t0 = time.perf_counter()
     out = oidn.denoise(ao[..., None].astype(np.float32), normal.astype(np.float32), albedo, hdr=True)
     return out[..., 0], time.perf_counter() - t0
@@ -405,7 +407,7 @@ def bench_source(source: Source, args, methods: list[str], progress: Progress, r
         progress.step(f"{source.name} cycles {spp} spp", f"MAE {row['mae']:.4f} {seconds:.1f} s")
         if args.oidn_peers:
             denoised, node_seconds = oidn_peer(ao, normal, ref["depth"])
-            row = {"scene": source.name, "method": "cycles + oidn", "point": f"{spp} spp",
+            row = {"scene": source.name, "method": PEERS[1], "point": f"{spp} spp",
                    "frame_s": seconds + node_seconds, "ao_s": seconds + node_seconds,
                    "passes_s": {"cycles": seconds, "denoise": node_seconds}, "samples": spp,
                    **ao_errors(denoised, ref["ao"], ref["depth"], ref["noise"])}

@@ -14,6 +14,7 @@ import zlib
 
 import bpy
 
+from ..core import denoise
 from ..core.errors import GILayersError
 from ..core.params import PRESET_NAMES, validate
 
@@ -24,10 +25,9 @@ RESOLUTIONS = (("PRESET", "Preset", "the preset's AO resolution", 0),
                ("0.5", "Half", "AO at half the output resolution, upsampled depth-aware", 2),
                ("0.25", "Quarter", "AO at a quarter of the output resolution, upsampled depth-aware", 3))
 DEFAULT_METHOD = "ao_gtao"
-DENOISE_MODES = (("PRESET", "Preset", "the preset's denoiser", 0),
-                 ("OFF", "Off", "no denoising: the raw, unbiased estimate", 1),
-                 ("FAST", "Fast", "edge-aware a-trous filter guided by the surfaces (GLSL)", 2),
-                 ("QUALITY", "Quality", "Open Image Denoise, the library behind Blender's Denoise node", 3))
+DENOISE_HELP = {"off": "no denoising: the raw, unbiased estimate",
+                "fast": "edge-aware a-trous filter guided by the surfaces (GLSL)",
+                "quality": "Open Image Denoise, the library behind Blender's Denoise node"}
 
 
 def _graph():
@@ -113,8 +113,10 @@ def _settings_class():
             name="Resolution", items=RESOLUTIONS, default="PRESET",
             description="Fraction of the output size the AO is computed at"),
         "denoise": bpy.props.EnumProperty(
-            name="Denoise", items=DENOISE_MODES, default="PRESET",
-            description="Denoiser of the ray-traced layers (RT AO, shadows)"),
+            name="Denoise", default="PRESET",
+            items=[("PRESET", "Preset", "the preset's denoiser", 0)]
+            + [(m.upper(), m.title(), DENOISE_HELP[m], i + 1) for i, m in enumerate(denoise.MODES)],
+            description="Denoiser of the ray-traced layers (RT AO, shadows, reflections)"),
         "output_directory": bpy.props.StringProperty(
             name="Folder", subtype="DIR_PATH", default="//gilayers/", options={"PATH_SUPPORTS_BLEND_RELATIVE"},
             description="Where each frame's multilayer EXR and JSON report are written "

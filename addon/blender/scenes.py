@@ -347,6 +347,10 @@ def smooth_lowpoly():
     return scene
 
 
+# Two scenes unlike the AO scenes, for measuring what was tuned on those elsewhere:
+# closed_room and dense_in_hall.
+
+
 def closed_room():
     """The camera inside a closed room (walls, floor and ceiling all around it, some behind
     the camera) with furniture, AO distance 3: most of each point's hemisphere is
@@ -392,9 +396,6 @@ def dense_in_hall():
 
 
 AO_SCENES = ("corner_room", "stairs_columns", "scanned", "instance_field", "thin_plates", "smooth_lowpoly")
-# Scenes unlike the AO scenes above (the presets and the denoiser were tuned on those):
-# a camera inside a closed room and a small dense model in a big hall.
-HELD_OUT_SCENES = ("closed_room", "dense_in_hall")
 
 
 SCENES = {

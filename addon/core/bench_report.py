@@ -37,14 +37,16 @@ def _order(rows):
 
 
 def time_at_mae(peer_rows, mae: float) -> float | None:
-    """A peer's time at a given MAE, interpolated between its sample counts on log
-    time against log MAE (error falls as a power of samples); None outside the MAE
-    range its rows span (no extrapolation)."""
-    points = sorted((r["mae"], r["frame_s"]) for r in peer_rows if r["mae"] > 0 and r["frame_s"] > 0)
-    for (m0, t0), (m1, t1) in zip(points, points[1:]):
-        if m0 <= mae <= m1:
+    """A peer's time at a given MAE: walking its rows in order of time, the first pair
+    whose MAEs bracket it, interpolated on log time against log MAE (error falls as a
+    power of samples). Near its reference's own noise, or after a denoiser, a peer's
+    MAE need not fall with every step, so the first crossing is the honest one. None
+    outside the MAE range its rows span (no extrapolation)."""
+    points = sorted((r["frame_s"], r["mae"]) for r in peer_rows if r["mae"] > 0 and r["frame_s"] > 0)
+    for (t0, m0), (t1, m1) in zip(points, points[1:]):
+        if min(m0, m1) <= mae <= max(m0, m1):
             if m1 == m0:
-                return min(t0, t1)
+                return t0
             f = (np.log(mae) - np.log(m0)) / (np.log(m1) - np.log(m0))
             return float(np.exp(np.log(t0) + f * (np.log(t1) - np.log(t0))))
     return None

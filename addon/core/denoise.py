@@ -28,7 +28,7 @@ import numpy as np
 
 from . import gl
 from .errors import GILayersError
-from .params import Param
+from .params import Param, resolve
 
 MODES = ("off", "fast", "quality")
 DENOISE_PARAMETERS = {
@@ -38,10 +38,13 @@ DENOISE_PARAMETERS = {
 }
 
 # The luminance stop's width per a-trous level, in standard deviations of the local
-# noise (SVGF's sigma_l = 4); 0: none. None on the first level (atrous.frag says why).
+# noise (SVGF's sigma_l = 4); 0: none; the last entry repeats. None on the first two
+# levels (atrous.frag says why). Tuned at 960x540 on corner_room, scanned, thin_plates
+# and showcase (1-2 rays against 256): the stop from the third level halves the error
+# on thin_plates, whose AO varies along flat plates, for +0.002 of mean shift elsewhere.
 LUMINANCE_STOPS = (0.0, 0.0, 4.0)
-# A signal with edges the guides do not hold (a mirror image of other objects) stops at
-# luminance on every level.
+# Signals with edges the guides do not hold (a shadow a light casts on a flat floor, a
+# mirror image of other objects) stop at luminance on every level.
 IMAGE_LUMINANCE_STOPS = (4.0,)
 
 # (image (H, W, C) float32, normal (H, W, 3) guide or None) -> denoised image; set by the
@@ -155,11 +158,23 @@ def atrous(image: np.ndarray, guides: dict, footprint: Footprint, iterations: in
     return out
 
 
-def quality(image: np.ndarray, normal: np.ndarray | None) -> np.ndarray:
-    """Open Image Denoise through the host, or one clear error where there is none."""
+def require_quality(key: str) -> None:
+    """One clear error, before any work, where ``quality`` was asked and no host gives OIDN."""
     if QUALITY_DENOISER is None:
-        raise GILayersError("denoise=quality needs Open Image Denoise, which only Blender provides here; "
-                            "run inside Blender (or the bpy module), or use denoise=fast")
+        raise GILayersError(f"{key}=quality needs Open Image Denoise, which only Blender provides here; "
+                            "run inside Blender (or the bpy module), or use fast")
+
+
+def check_settings(passes, settings) -> None:
+    """Refuse, before any work, a ``quality`` denoiser this process cannot run."""
+    for p in passes:
+        if "denoise" in p.parameters and resolve(p.name, p.parameters, p.presets, settings)["denoise"] == "quality":
+            require_quality(f"{p.name}.denoise")
+
+
+def quality(image: np.ndarray, normal: np.ndarray | None) -> np.ndarray:
+    """Open Image Denoise through the host (any row order, the same for both arrays)."""
+    require_quality("denoise")
     return QUALITY_DENOISER(image, normal)
 
 

@@ -8,7 +8,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from . import gl
+from . import denoise, gl
 from .errors import GILayersError
 from .graph import INPUTS, Frame, LayerSpec
 from .params import validate
@@ -61,6 +61,7 @@ def render_layers(scene: SceneArrays, layers: Sequence[str], settings: dict | No
     inputs = dict(inputs or {})
     plan = GRAPH.plan(list(layers), inputs)
     settings = validate(settings or {}, GRAPH.passes)
+    denoise.check_settings(plan.passes, settings)
     scene.require_geometry()
     used_inputs = check_inputs(scene, inputs, plan.inputs)
     started = time.perf_counter()

@@ -65,14 +65,17 @@ def reach_of_ao(frame: Frame, visible: Box) -> Box:
 RAY_SEED = Param(0, 0, 2**31 - 1, "decorrelates renders: the same seed gives the same noise")
 
 
-def denoised(frame: Frame, name: str, values: dict, image: np.ndarray,
+def denoised(frame: Frame, name: str, values: dict, image: np.ndarray, limits: tuple[float, float],
              luminance_stops: tuple[float, ...] = denoise.LUMINANCE_STOPS) -> np.ndarray:
     """A ray-traced layer's (H, W, C) estimate in GL row order, denoised as its
-    ``denoise`` setting asks, guided by the surfaces the camera rays hit; the report
-    gets the mode and how far it moved the layer's mean (``denoise.mean_shift``)."""
+    ``denoise`` setting asks, guided by the surfaces the camera rays hit, and clipped to
+    the layer's ``limits``; the report gets the mode and how far denoising moved the
+    layer's mean (``denoise.mean_shift``, of the clipped layer)."""
     mode = values["denoise"]
+    notes = frame.notes.setdefault("denoise", {})
     if mode == "off":
-        return image
+        notes[name] = {"mode": "off"}
+        return np.clip(image, *limits)
     surfaces = frame.resources["surfaces"]
     size = surfaces["size"]
     covered = np.frombuffer(surfaces["u_surface_position"].read(), np.float32).reshape(size[1], size[0], 4)[..., 3] > 0.5
@@ -82,10 +85,10 @@ def denoised(frame: Frame, name: str, values: dict, image: np.ndarray,
     else:
         normal = np.frombuffer(surfaces["u_surface_normal"].read(), np.float32).reshape(size[1], size[0], 4)[..., :3]
         out = denoise.quality(image, np.where(covered[..., None], normal, 0.0).astype(np.float32))
-    out = np.where(covered[..., None], out, image).astype(np.float32)
-    frame.notes.setdefault("denoise", {})[name] = {
-        "mode": mode, **({"iterations": int(values["denoise_iterations"])} if mode == "fast" else {}),
-        "mean_shift": round(denoise.mean_shift(image, out, covered), 6)}
+    raw = np.clip(image, *limits)
+    out = np.where(covered[..., None], np.clip(out, *limits), raw).astype(np.float32)
+    notes[name] = {"mode": mode, **({"iterations": int(values["denoise_iterations"])} if mode == "fast" else {}),
+                   "mean_shift": round(denoise.mean_shift(raw, out, covered), 6)}
     return out
 
 
@@ -164,8 +167,8 @@ class AORTPass(Pass):
             raw = np.frombuffer(ao.read(), np.float32).reshape(surfaces["size"][1], surfaces["size"][0], 1)
         finally:
             release()
-        ao = denoised(frame, "ao_rt", values, raw)
-        frame.resources["ao_rt"] = place_in_output(frame, np.clip(ao[::-1], 0.0, 1.0), 0.0)
+        ao = denoised(frame, "ao_rt", values, raw, (0.0, 1.0))
+        frame.resources["ao_rt"] = place_in_output(frame, ao[::-1], 0.0)
 
 
 RAY_REACH["ao_rt"] = reach_of_ao

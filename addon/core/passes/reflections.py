@@ -68,7 +68,9 @@ def triangle_shading(scene, triangles) -> np.ndarray:
 
 class ReflectionRTPass(Pass):
     name = "reflection_rt"
-    needs = ("grid", "surfaces")  # surfaces: the denoiser's guides
+    # surfaces: the denoiser's guides, the surfaces the mirror rays leave from (not what
+    # they show, so reflected edges are kept by their contrast alone: raw in the presets)
+    needs = ("grid", "surfaces")
     makes = ("reflection_rt",)
     layers = (REFLECTION_SPEC,)
     parameters = {
@@ -79,7 +81,7 @@ class ReflectionRTPass(Pass):
         **denoise.DENOISE_PARAMETERS,
     }
     presets = {
-        "low": {"samples": 4, "max_depth": 4, "denoise": "fast"},
+        "low": {"samples": 4, "max_depth": 4},
         "medium": {"samples": 16, "max_depth": 8},
         "high": {"samples": 64, "max_depth": 12},
         "ultra": {"samples": 256, "max_depth": 16},
@@ -110,7 +112,8 @@ class ReflectionRTPass(Pass):
             lights.release()
         counted = sums[..., 3:4]
         colour = np.divide(sums[..., :3], counted, out=np.zeros_like(sums[..., :3]), where=counted > 0)
-        colour = denoised(frame, "reflection_rt", values, colour.astype(np.float32), denoise.IMAGE_LUMINANCE_STOPS)
+        colour = denoised(frame, "reflection_rt", values, colour.astype(np.float32), (0.0, np.inf),
+                          denoise.IMAGE_LUMINANCE_STOPS)
         frame.resources["reflection_rt"] = place_in_output(frame, colour[::-1].astype(np.float32), 0.0)
 
 

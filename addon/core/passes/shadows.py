@@ -61,11 +61,13 @@ class ShadowRTPass(Pass):
         "seed": RAY_SEED,
         **denoise.DENOISE_PARAMETERS,
     }
+    # Raw in every preset: the edges of the shadows lights cast on flat surfaces are not
+    # in the denoiser's guides, and a hard one (a point light's) would be softened.
     presets = {
-        "low": {"samples": 2, "denoise": "fast"},
-        "medium": {"samples": 4, "denoise": "fast"},
-        "high": {"samples": 64, "denoise": "off"},
-        "ultra": {"samples": 256, "denoise": "off"},
+        "low": {"samples": 4},
+        "medium": {"samples": 16},
+        "high": {"samples": 64},
+        "ultra": {"samples": 256},
     }
 
     def run(self, frame: Frame) -> None:
@@ -88,7 +90,8 @@ class ShadowRTPass(Pass):
                 )
             finally:
                 tex.release()
-            result = denoised(frame, "shadow_rt", values, shadow_fraction(sums)[..., None])[..., 0]
+            result = denoised(frame, "shadow_rt", values, shadow_fraction(sums)[..., None], (0.0, 1.0),
+                              denoise.IMAGE_LUMINANCE_STOPS)[..., 0]
         frame.resources["shadow_rt"] = place_in_output(frame, result[::-1, :, None], 0.0)
         frame.notes["shadow_rt"] = {"lights": lights.count, "shadow_casting": int(lights.cast_shadow.sum())}
 

@@ -1,31 +1,54 @@
 #version 410 core
 // Denoiser, one a-trous level: the 5x5 B3-spline kernel with holes of u_step texels
 // (Dammertz et al. 2010, "Edge-Avoiding A-Trous Wavelet Transform"), each tap weighted
-// by the surfaces' edge stops (edge_stops.glsl) and, from the second level on, by the
-// signal's own difference relative to its noise (SVGF eq. 5):
+// by the surfaces' edge stops (edge_stops.glsl) and, on the levels that ask for it
+// (u_sigma_luminance > 0), by the signal's own difference relative to its noise
+// (SVGF, Schied et al. 2017, eq. 5):
 //
 //   w_lum = exp(-|l_c - l_q| / (u_sigma_luminance * sqrt(g3x3(var)_c) + eps))
 //
-// Not on the first level: at one or two rays a texel is 0 or 1, and a stop on raw
-// values keeps each texel near its own value, so the majority value wins the mean
-// (measured: +0.02 on AO at one ray). After one level of geometric averaging the
-// values are estimates, and the stop then keeps real steps (a contact shadow's edge).
+// AO asks for it from the third level on (denoise.LUMINANCE_STOPS): at one or two rays
+// a texel is 0 or 1, and a stop on raw values keeps each texel near its own value, so
+// the majority value wins the mean (measured: +0.02 on AO at one ray). After two levels
+// of geometric averaging the values are estimates, and the stop then keeps real steps
+// (a contact shadow's edge).
 //
 // Levels run with steps 1, 2, 4, ...: the support doubles per level at the cost of 25
 // taps. The variance is filtered alongside with the squared weights, so later levels
 // see the smaller noise of an already filtered signal and stop at smaller differences.
 //
-// A constant signal stays exactly constant: every tap adds w * c, and for c = 1 (an
-// unoccluded region) w * 1 == w, so the sum of values equals the sum of weights bit
-// for bit and the quotient is exactly 1.
+// The mean is accumulated as the centre plus weighted differences from it,
+// c + sum w (s - c) / sum w: a constant signal has every difference exactly 0, so it
+// stays exactly that constant (an unoccluded floor exactly 1) whatever the driver's
+// division rounds to.
 #include "denoise/edge_stops.glsl"
 
-uniform sampler2D u_signal;   // rgb signal, a its variance (variance.frag or the previous level)
-uniform int u_step;           // 1, 2, 4, ...
+uniform sampler2D u_signal;       // rgb signal, a its variance (variance.frag or the previous level)
+uniform int u_step;               // 1, 2, 4, ...
+uniform float u_sigma_luminance;  // 0: no luminance stop at this level
 layout(location = 0) out vec4 out_signal;
 
-uniform float u_sigma_luminance;  // 0: no luminance stop at this level (denoise.LUMINANCE_STOPS)
 const float KERNEL[3] = float[3](3.0 / 8.0, 1.0 / 4.0, 1.0 / 16.0);
+
+// The variance the luminance stop compares against, smoothed 3x3 (SVGF) so that one
+// lucky sample does not decide it, over neighbours on the centre's surface only.
+float smoothed_variance(ivec2 centre, vec4 c, vec3 pc, vec3 nc, float footprint, ivec2 size) {
+    float variance = c.a * 0.25, variance_w = 0.25;
+    for (int y = -1; y <= 1; ++y) {
+        for (int x = -1; x <= 1; ++x) {
+            ivec2 q = centre + ivec2(x, y);
+            if ((x == 0 && y == 0) || any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, size))) continue;
+            vec4 pq = texelFetch(u_surface_position, q, 0);
+            if (pq.w < 0.5) continue;
+            float k = (x == 0 ? 0.5 : 0.25) * (y == 0 ? 0.5 : 0.25)
+                    * geometry_weight(pc, nc, footprint, pq.xyz, texelFetch(u_surface_normal, q, 0).xyz,
+                                      length(vec2(x, y)));
+            variance += k * texelFetch(u_signal, q, 0).a;
+            variance_w += k;
+        }
+    }
+    return variance / variance_w;
+}
 
 void main() {
     ivec2 centre = ivec2(gl_FragCoord.xy);
@@ -38,28 +61,12 @@ void main() {
     vec3 nc = texelFetch(u_surface_normal, centre, 0).xyz;
     float footprint = footprint_at(pc.xyz);
     ivec2 size = textureSize(u_signal, 0);
-
-    // The variance the luminance stop compares against, smoothed 3x3 (SVGF) so that one
-    // lucky sample does not decide it, over neighbours on the centre's surface only.
-    float variance = c.a * 0.25, variance_w = 0.25;
-    for (int y = -1; y <= 1; ++y) {
-        for (int x = -1; x <= 1; ++x) {
-            ivec2 q = centre + ivec2(x, y);
-            if ((x == 0 && y == 0) || any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, size))) continue;
-            vec4 pq = texelFetch(u_surface_position, q, 0);
-            if (pq.w < 0.5) continue;
-            float k = (x == 0 ? 0.5 : 0.25) * (y == 0 ? 0.5 : 0.25)
-                    * geometry_weight(pc.xyz, nc, footprint, pq.xyz, texelFetch(u_surface_normal, q, 0).xyz,
-                                      length(vec2(x, y)));
-            variance += k * texelFetch(u_signal, q, 0).a;
-            variance_w += k;
-        }
-    }
-    float lum_scale = u_sigma_luminance * sqrt(variance / variance_w) + 1e-6;
     bool stop_at_luminance = u_sigma_luminance > 0.0;
+    float lum_scale = stop_at_luminance
+        ? u_sigma_luminance * sqrt(smoothed_variance(centre, c, pc.xyz, nc, footprint, size)) + 1e-6 : 1.0;
     float lc = luminance(c.rgb);
 
-    vec3 sum = c.rgb * KERNEL[0] * KERNEL[0];
+    vec3 difference = vec3(0.0);
     float sum_w = KERNEL[0] * KERNEL[0];
     float sum_var = c.a * sum_w * sum_w;
     for (int y = -2; y <= 2; ++y) {
@@ -74,10 +81,10 @@ void main() {
                     * geometry_weight(pc.xyz, nc, footprint, pq.xyz, texelFetch(u_surface_normal, q, 0).xyz,
                                       length(vec2(x, y)) * float(u_step))
                     * (stop_at_luminance ? exp(-abs(lc - luminance(s.rgb)) / lum_scale) : 1.0);
-            sum += w * s.rgb;
+            difference += w * (s.rgb - c.rgb);
             sum_w += w;
             sum_var += w * w * s.a;
         }
     }
-    out_signal = vec4(sum / sum_w, sum_var / (sum_w * sum_w));
+    out_signal = vec4(c.rgb + difference / sum_w, sum_var / (sum_w * sum_w));
 }
