@@ -52,22 +52,24 @@ def reference_fast(image, position, normal, footprint: denoise.Footprint, iterat
     rgb = np.repeat(image, 3, axis=2) if c == 1 else image.astype(np.float64)
     p, n, valid = position[..., :3].astype(np.float64), normal[..., :3].astype(np.float64), position[..., 3] > 0.5
     fp = footprint.constant + footprint.per_depth * np.abs(p[..., 2])
-    lum = luminance(rgb)
+    estimate = stops[0] == 0  # the first level estimates the variance from its own taps
     var = np.zeros((h, w))
-    for y in range(h):
-        for x in range(w):
-            if not valid[y, x]:
-                continue
-            sw, sl, sl2 = 1.0, lum[y, x], lum[y, x] ** 2
-            for dy in range(-3, 4):
-                for dx in range(-3, 4):
-                    qy, qx = y + dy, x + dx
-                    if (dx, dy) == (0, 0) or not (0 <= qy < h and 0 <= qx < w) or not valid[qy, qx]:
-                        continue
-                    wt = geometry_weight(p[y, x], n[y, x], fp[y, x], p[qy, qx], n[qy, qx], np.hypot(dx, dy),
-                                         footprint.stretch_limit)
-                    sw += wt; sl += wt * lum[qy, qx]; sl2 += wt * lum[qy, qx] ** 2
-            var[y, x] = max(sl2 / sw - (sl / sw) ** 2, 0.0)
+    if not estimate:
+        lum = luminance(rgb)
+        for y in range(h):
+            for x in range(w):
+                if not valid[y, x]:
+                    continue
+                sw, sl, sl2 = 1.0, lum[y, x], lum[y, x] ** 2
+                for dy in range(-3, 4):
+                    for dx in range(-3, 4):
+                        qy, qx = y + dy, x + dx
+                        if (dx, dy) == (0, 0) or not (0 <= qy < h and 0 <= qx < w) or not valid[qy, qx]:
+                            continue
+                        wt = geometry_weight(p[y, x], n[y, x], fp[y, x], p[qy, qx], n[qy, qx], np.hypot(dx, dy),
+                                             footprint.stretch_limit)
+                        sw += wt; sl += wt * lum[qy, qx]; sl2 += wt * lum[qy, qx] ** 2
+                var[y, x] = max(sl2 / sw - (sl / sw) ** 2, 0.0)
     for level in range(iterations):
         step = 1 << level
         sigma_l = stops[min(level, len(stops) - 1)]
@@ -88,7 +90,8 @@ def reference_fast(image, position, normal, footprint: denoise.Footprint, iterat
                         vs += k * var[qy, qx]; vw += k
                 scale = sigma_l * np.sqrt(vs / vw) + 1e-6
                 k0 = KERNEL[0] ** 2
-                s, sw, sv = rgb[y, x] * k0, k0, var[y, x] * k0 * k0
+                s, sw, sw2, sv = rgb[y, x] * k0, k0, k0 * k0, var[y, x] * k0 * k0
+                ml, ml2 = lum[y, x] * k0, lum[y, x] ** 2 * k0
                 for dy in range(-2, 3):
                     for dx in range(-2, 3):
                         qy, qx = y + dy * step, x + dx * step
@@ -99,8 +102,13 @@ def reference_fast(image, position, normal, footprint: denoise.Footprint, iterat
                             footprint.stretch_limit)
                         if sigma_l > 0:
                             wt *= np.exp(-abs(lum[y, x] - lum[qy, qx]) / scale)
-                        s = s + wt * rgb[qy, qx]; sw += wt; sv += wt * wt * var[qy, qx]
-                out_rgb[y, x], out_var[y, x] = s / sw, sv / (sw * sw)  # = c + sum w (s - c) / sum w
+                        s = s + wt * rgb[qy, qx]; sw += wt; sw2 += wt * wt; sv += wt * wt * var[qy, qx]
+                        ml += wt * lum[qy, qx]; ml2 += wt * lum[qy, qx] ** 2
+                out_rgb[y, x] = s / sw  # = c + sum w (s - c) / sum w
+                if estimate and level == 0:
+                    out_var[y, x] = max(ml2 / sw - (ml / sw) ** 2, 0.0) * sw2 / (sw * sw)
+                else:
+                    out_var[y, x] = sv / (sw * sw)
         rgb, var = out_rgb, out_var
     return rgb[..., :c] if c == 3 else rgb[..., :1]
 

@@ -100,18 +100,25 @@ def atrous_texture(signal, components: int, guides: dict, size: tuple[int, int],
     try:
         textures = {"u_surface_position": guides["u_surface_position"], "u_surface_normal": guides["u_surface_normal"]}
         uniforms = footprint.uniforms()
-        gl.fullscreen("denoise/variance.frag", targets[0][1], {"u_signal": signal, **textures},
-                      {**uniforms, "u_components": int(components)})
-        current = 0
+        # A schedule with no stop on its first level lets that level estimate the
+        # variance itself; otherwise the variance pass comes first (atrous.frag).
+        estimate = luminance_stops[0] == 0.0
+        source, source_components, written = signal, int(components), 0
+        if not estimate:
+            gl.fullscreen("denoise/variance.frag", targets[0][1], {"u_signal": signal, **textures},
+                          {**uniforms, "u_components": source_components})
+            source, source_components, written = targets[0][0], 3, 1
         for level in range(int(iterations)):
-            gl.fullscreen("denoise/atrous.frag", targets[1 - current][1],
-                          {"u_signal": targets[current][0], **textures}, {**uniforms, "u_step": 1 << level, 
-                           "u_sigma_luminance": luminance_stops[min(level, len(luminance_stops) - 1)]})
-            current = 1 - current
+            tex, fbo = targets[written % 2]
+            gl.fullscreen("denoise/atrous.frag", fbo, {"u_signal": source, **textures},
+                          {**uniforms, "u_step": 1 << level, "u_components": source_components,
+                           "u_sigma_luminance": luminance_stops[min(level, len(luminance_stops) - 1)],
+                           "u_estimate_variance": estimate and level == 0})
+            source, source_components, written = tex, 3, written + 1
     except Exception:
         release()
         raise
-    return targets[current][0], release
+    return source, release
 
 
 def upload_guides(position: np.ndarray, normal: np.ndarray):

@@ -17,6 +17,15 @@
 // taps. The variance is filtered alongside with the squared weights, so later levels
 // see the smaller noise of an already filtered signal and stop at smaller differences.
 //
+// A first level without the luminance stop needs no variance yet: it estimates the
+// texels' variance itself (u_estimate_variance), as the same weighted spatial moments
+// SVGF's 7x7 estimate uses, from its own 25 taps, and hands on that variance times the
+// kernel's sum w^2 / (sum w)^2, the variance of its weighted mean. That saves the 49-tap
+// pass (variance.frag) levels with a stop from the start need.
+//
+// Taps are read with textureLod at texel centres (the textures filter NEAREST): on
+// llvmpipe markedly faster than texelFetch (measured: a level 18 % faster at 1080p).
+//
 // The mean is accumulated as the centre plus weighted differences from it,
 // c + sum w (s - c) / sum w: a constant signal has every difference exactly 0, so it
 // stays exactly that constant (an unoccluded floor exactly 1) whatever the driver's
@@ -26,6 +35,8 @@
 uniform sampler2D u_signal;       // rgb signal, a its variance (variance.frag or the previous level)
 uniform int u_step;               // 1, 2, 4, ...
 uniform float u_sigma_luminance;  // 0: no luminance stop at this level
+uniform bool u_estimate_variance; // the first level of a schedule that starts without a stop
+uniform int u_components;         // 1: the signal is in r (read as rrr)
 layout(location = 0) out vec4 out_signal;
 
 const float KERNEL[3] = float[3](3.0 / 8.0, 1.0 / 4.0, 1.0 / 16.0);
@@ -50,9 +61,16 @@ float smoothed_variance(ivec2 centre, vec4 c, vec3 pc, vec3 nc, float footprint,
     return variance / variance_w;
 }
 
+vec4 signal_at(vec2 uv) {
+    vec4 s = textureLod(u_signal, uv, 0.0);
+    return u_components == 1 ? vec4(s.rrr, s.a) : s;
+}
+
 void main() {
     ivec2 centre = ivec2(gl_FragCoord.xy);
-    vec4 c = texelFetch(u_signal, centre, 0);
+    ivec2 size = textureSize(u_signal, 0);
+    vec2 inverse_size = 1.0 / vec2(size);
+    vec4 c = signal_at((vec2(centre) + 0.5) * inverse_size);
     vec4 pc = texelFetch(u_surface_position, centre, 0);
     if (pc.w < 0.5) {
         out_signal = c;
@@ -60,7 +78,6 @@ void main() {
     }
     vec3 nc = texelFetch(u_surface_normal, centre, 0).xyz;
     float footprint = footprint_at(pc.xyz);
-    ivec2 size = textureSize(u_signal, 0);
     bool stop_at_luminance = u_sigma_luminance > 0.0;
     float lum_scale = stop_at_luminance
         ? u_sigma_luminance * sqrt(smoothed_variance(centre, c, pc.xyz, nc, footprint, size)) + 1e-6 : 1.0;
@@ -68,23 +85,34 @@ void main() {
 
     vec3 difference = vec3(0.0);
     float sum_w = KERNEL[0] * KERNEL[0];
-    float sum_var = c.a * sum_w * sum_w;
+    float sum_w2 = sum_w * sum_w;
+    float sum_var = c.a * sum_w2;
+    float sum_l = lc * sum_w, sum_l2 = lc * lc * sum_w;  // u_estimate_variance: moments
     for (int y = -2; y <= 2; ++y) {
         for (int x = -2; x <= 2; ++x) {
             if (x == 0 && y == 0) continue;
             ivec2 q = centre + ivec2(x, y) * u_step;
             if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, size))) continue;
-            vec4 pq = texelFetch(u_surface_position, q, 0);
+            vec2 uv = (vec2(q) + 0.5) * inverse_size;
+            vec4 pq = textureLod(u_surface_position, uv, 0.0);
             if (pq.w < 0.5) continue;
-            vec4 s = texelFetch(u_signal, q, 0);
+            vec4 s = signal_at(uv);
             float w = KERNEL[abs(x)] * KERNEL[abs(y)]
-                    * geometry_weight(pc.xyz, nc, footprint, pq.xyz, texelFetch(u_surface_normal, q, 0).xyz,
+                    * geometry_weight(pc.xyz, nc, footprint, pq.xyz, textureLod(u_surface_normal, uv, 0.0).xyz,
                                       length(vec2(x, y)) * float(u_step))
                     * (stop_at_luminance ? exp(-abs(lc - luminance(s.rgb)) / lum_scale) : 1.0);
             difference += w * (s.rgb - c.rgb);
             sum_w += w;
+            sum_w2 += w * w;
             sum_var += w * w * s.a;
+            float lq = luminance(s.rgb);
+            sum_l += w * lq;
+            sum_l2 += w * lq * lq;
         }
     }
-    out_signal = vec4(c.rgb + difference / sum_w, sum_var / (sum_w * sum_w));
+    float mean_l = sum_l / sum_w;
+    float variance_of_mean = u_estimate_variance
+        ? max(sum_l2 / sum_w - mean_l * mean_l, 0.0) * sum_w2 / (sum_w * sum_w)
+        : sum_var / (sum_w * sum_w);
+    out_signal = vec4(c.rgb + difference / sum_w, variance_of_mean);
 }

@@ -10,7 +10,7 @@
 //            is many footprints off the plane, a slanted floor is on it (SVGF's depth
 //            weight, Schied et al. 2017, eq. 3, with the plane in place of the depth
 //            gradient).
-//   normal:  max(0, dot(n_c, n_q))^sigma_normal (SVGF eq. 4): creases and other faces.
+//   normal:  max(0, dot(n_c, n_q))^128 (SVGF eq. 4, sigma_n = 128): creases and other faces.
 //   stretch: 0 when |p_q - p_c| exceeds u_stretch_limit times the distance the tap's
 //            offset spans on the surface: in a UV layout, texels side by side in the
 //            image may lie on different islands far apart on the object. 0 disables it
@@ -25,7 +25,7 @@ uniform vec2 u_footprint;              // (constant, per unit planar depth)
 uniform float u_stretch_limit;         // 0: off
 
 const float SIGMA_PLANE = 1.0;
-const float SIGMA_NORMAL = 128.0;
+const int SIGMA_NORMAL_LOG2 = 7;  // sigma_normal = 2^7 = 128, SVGF's
 
 float footprint_at(vec3 p) {
     return u_footprint.x + u_footprint.y * abs(p.z);
@@ -38,8 +38,11 @@ float geometry_weight(vec3 pc, vec3 nc, float footprint, vec3 pq, vec3 nq, float
     float span = footprint * offset;
     if (u_stretch_limit > 0.0 && length(d) > u_stretch_limit * span + footprint) return 0.0;
     float plane = abs(dot(d, nc)) / (SIGMA_PLANE * span);
+    // facing^SIGMA_NORMAL by repeated squaring (128 = 2^7): pow() is exp2(log2()) and a
+    // negative-base or zero argument is undefined there.
     float facing = max(dot(nc, nq), 0.0);
-    return exp(-plane) * pow(facing, SIGMA_NORMAL);
+    for (int i = 0; i < SIGMA_NORMAL_LOG2; ++i) facing *= facing;
+    return exp(-plane) * facing;
 }
 
 float luminance(vec3 c) {
