@@ -34,14 +34,17 @@ def test_equal_error_speed_up_interpolates_the_peers_curve():
     from addon.core.bench_report import equal_error_rows, time_at_mae
 
     peer = [{"mae": 0.1, "frame_s": 1.0}, {"mae": 0.05, "frame_s": 4.0}, {"mae": 0.025, "frame_s": 16.0}]
-    assert time_at_mae(peer, 0.05) == 4.0
-    assert abs(time_at_mae(peer, 0.05 / np.sqrt(2)) - 8.0) < 1e-9  # halfway on log-log: error ~ 1/sqrt(time)
-    assert time_at_mae(peer, 0.2) is None and time_at_mae(peer, 0.01) is None  # never extrapolated
+    assert time_at_mae(peer, 0.05) == (4.0, False)
+    t, extrapolated = time_at_mae(peer, 0.05 / np.sqrt(2))
+    assert abs(t - 8.0) < 1e-9 and not extrapolated  # halfway on log-log: error ~ 1/sqrt(time)
+    t, extrapolated = time_at_mae(peer, 0.0125)  # the power law on: 4x the time for half the error
+    assert abs(t - 64.0) < 1e-9 and extrapolated
+    assert time_at_mae(peer, 0.2) is None and time_at_mae(peer, 0.01) is None  # above its range, or too far below
     rows = [{"scene": s, "method": "cycles", "point": f"{i}", **p} for s in "ab" for i, p in enumerate(peer)]
     rows += [{"scene": "a", "method": "ao_rt", "point": "1 ray + fast", "mae": 0.05, "frame_s": 0.5},
              {"scene": "b", "method": "ao_rt", "point": "1 ray + fast", "mae": 0.2, "frame_s": 0.5}]
     (entry,) = equal_error_rows(rows)
-    assert entry["cycles"] == {"median": 8.0, "min": 8.0, "max": 8.0, "scenes": 1, "of": 2}
+    assert entry["cycles"] == {"median": 8.0, "min": 8.0, "max": 8.0, "scenes": 1, "of": 2, "extrapolated": 0}
     assert entry["cycles + oidn"]["scenes"] == 0
 
 

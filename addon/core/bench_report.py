@@ -36,19 +36,31 @@ def _order(rows):
     return sorted(keys, key=lambda k: k[0] in PEERS)
 
 
-def time_at_mae(peer_rows, mae: float) -> float | None:
-    """A peer's time at a given MAE: walking its rows in order of time, the first pair
-    whose MAEs bracket it, interpolated on log time against log MAE (error falls as a
-    power of samples). Near its reference's own noise, or after a denoiser, a peer's
-    MAE need not fall with every step, so the first crossing is the honest one. None
-    outside the MAE range its rows span (no extrapolation)."""
+# How far past its lowest measured MAE a peer's curve is followed, as a factor of time.
+EXTRAPOLATION_LIMIT = 4.0
+
+
+def time_at_mae(peer_rows, mae: float) -> tuple[float, bool] | None:
+    """A peer's time at a given MAE and whether it was extrapolated. Walking its rows in
+    order of time, the first pair whose MAEs bracket it, interpolated on log time
+    against log MAE (error falls as a power of samples); near its reference's own noise,
+    or after a denoiser, a peer's MAE need not fall with every step, so the first
+    crossing is the honest one. Below the lowest MAE it reached, the power law of its
+    last two rows is followed up to ``EXTRAPOLATION_LIMIT`` times its longest time;
+    None beyond that or above its highest MAE."""
     points = sorted((r["frame_s"], r["mae"]) for r in peer_rows if r["mae"] > 0 and r["frame_s"] > 0)
     for (t0, m0), (t1, m1) in zip(points, points[1:]):
         if min(m0, m1) <= mae <= max(m0, m1):
             if m1 == m0:
-                return t0
+                return t0, False
             f = (np.log(mae) - np.log(m0)) / (np.log(m1) - np.log(m0))
-            return float(np.exp(np.log(t0) + f * (np.log(t1) - np.log(t0))))
+            return float(np.exp(np.log(t0) + f * (np.log(t1) - np.log(t0)))), False
+    if len(points) >= 2 and mae < min(m for _, m in points):
+        (t0, m0), (t1, m1) = points[-2:]
+        if m1 < m0:
+            t = float(np.exp(np.log(t1) + (np.log(mae) - np.log(m1)) / (np.log(m1) - np.log(m0)) * (np.log(t1) - np.log(t0))))
+            if t <= EXTRAPOLATION_LIMIT * t1:
+                return t, True
     return None
 
 
@@ -61,16 +73,17 @@ def equal_error_rows(rows) -> list[dict]:
             continue
         entry = {"method": method, "point": point}
         for peer in PEERS:
-            ratios = []
+            ratios, extrapolated = [], 0
             for r in rows:
                 if (r["method"], r["point"]) != (method, point):
                     continue
-                t = time_at_mae([q for q in rows if q["method"] == peer and q["scene"] == r["scene"]], r["mae"])
-                ratios.append(None if t is None else t / r["frame_s"])
+                found = time_at_mae([q for q in rows if q["method"] == peer and q["scene"] == r["scene"]], r["mae"])
+                ratios.append(None if found is None else found[0] / r["frame_s"])
+                extrapolated += bool(found and found[1])
             known = [x for x in ratios if x is not None]
             entry[peer] = {"median": statistics.median(known) if known else None,
                            "min": min(known) if known else None, "max": max(known) if known else None,
-                           "scenes": len(known), "of": len(ratios)}
+                           "scenes": len(known), "of": len(ratios), "extrapolated": extrapolated}
         if any(entry[peer]["scenes"] for peer in PEERS):
             out.append(entry)
     return out
@@ -80,7 +93,10 @@ def _ratio(cell: dict) -> str:
     if not cell["scenes"]:
         return "outside the peer's range"
     text = f"{cell['median']:,.1f}x ({cell['min']:,.1f}-{cell['max']:,.1f})"
-    return text + (f", {cell['scenes']} of {cell['of']} scenes" if cell["scenes"] < cell["of"] else "")
+    notes = [f"{cell['scenes']} of {cell['of']} scenes"] if cell["scenes"] < cell["of"] else []
+    if cell.get("extrapolated"):
+        notes.append(f"{cell['extrapolated']} extrapolated")
+    return text + (", " + ", ".join(notes) if notes else "")
 
 
 def summary_rows(rows) -> list[dict]:
@@ -117,7 +133,8 @@ def markdown(report: dict) -> str:
     equal = equal_error_rows(rows) if peers else []
     if equal:
         lines += ["", "Speed-up at equal MAE, per scene (a peer's time at our MAE, interpolated between its sample "
-                  "counts, over our frame time): median (range over the scenes).", "",
+                  "counts on log time against log MAE, or extrapolated along its last two counts' power law up to "
+                  f"{EXTRAPOLATION_LIMIT:g}x its longest time, over our frame time): median (range over the scenes).", "",
                   "| method | point | " + " | ".join(f"vs {peer}" for peer in peers) + " |",
                   "|---|---|" + "---:|" * len(peers)]
         for e in equal:
