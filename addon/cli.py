@@ -130,6 +130,7 @@ def _positive(kind):
 
 def _bake_parser(sub) -> None:
     from .core.bake import SHARED_TEXELS_LIMIT
+    from .core.bake_denoise import MAX_ITERATIONS, MODES as BAKE_DENOISE_MODES
 
     bake = sub.add_parser("bake", help="bake ray-traced AO of objects into an image (UV) or a colour attribute")
     source = bake.add_mutually_exclusive_group(required=True)
@@ -154,6 +155,12 @@ def _bake_parser(sub) -> None:
     bake.add_argument("--domain", choices=("POINT", "CORNER"), default="POINT", help="vertex bakes: per vertex or per face corner")
     bake.add_argument("--attribute", default="AO", help="vertex bakes: colour attribute name (default AO)")
     bake.add_argument("--seed", type=int, default=0, help="noise seed")
+    bake.add_argument("--denoise", choices=BAKE_DENOISE_MODES, default="off",
+                      help="off (the raw, unbiased estimate) or fast (edge-aware, across UV seams and never across "
+                           "islands; the margin filled from the denoised texels; vertex bakes along the mesh)")
+    bake.add_argument("--denoise-iterations", type=int, default=4,
+                      help=f"fast denoiser: a-trous levels for images (4 reach 33 texels), rings for vertices "
+                           f"(1..{MAX_ITERATIONS}, default 4)")
     bake.add_argument("--allow-overlap", action="store_true",
                       help=f"bake stacked or mirrored UV layouts too (over {100 * SHARED_TEXELS_LIMIT:g}%% of the texels "
                            "covered by two faces; fewer are always baked, with a warning): each such texel from the "
@@ -166,6 +173,7 @@ def cmd_bake(args) -> int:
 
     if args.margin < 0:
         raise GILayersError(f"--margin must be 0 or more, got {args.margin}")
+    core_bake.check_denoise(args.denoise, args.denoise_iterations)
     several = len(args.objects) > 1 and "{object}" in str(args.out)
     groups = [[name] for name in args.objects] if several else [args.objects]
     outs, reports = [], []
@@ -192,7 +200,8 @@ def cmd_bake(args) -> int:
     for group, out, report_path in zip(groups, outs, reports):
         if args.target == "vertex":
             result = bake.bake_vertices(group[0], args.samples, args.distance, domain=args.domain,
-                                        attribute=args.attribute, seed=args.seed)
+                                        attribute=args.attribute, seed=args.seed, denoise=args.denoise,
+                                        denoise_iterations=args.denoise_iterations)
             with exr.atomic_paths(out, report_path) as (blend_tmp, report_tmp):
                 blend_tmp.unlink()  # Blender keeps a file it saves over as FILE.blend1: save into a free name
                 bpy.ops.wm.save_as_mainfile(filepath=str(blend_tmp), copy=True, check_existing=False)
@@ -200,7 +209,8 @@ def cmd_bake(args) -> int:
         else:
             result, image = bake.bake_uv(group, (args.size, args.size), args.samples, args.distance,
                                          uv_map=args.uv_map, margin=args.margin, margin_type=args.margin_type,
-                                         seed=args.seed, allow_overlap=args.allow_overlap)
+                                         seed=args.seed, allow_overlap=args.allow_overlap, denoise=args.denoise,
+                                         denoise_iterations=args.denoise_iterations)
             with exr.atomic_paths(out, report_path) as (image_tmp, report_tmp):
                 core_bake.write_image(image_tmp, result.rgba(), args.bits)
                 exr.write_json(report_tmp, {**result.report, "out": str(out), "image": image.name})

@@ -1,7 +1,8 @@
 """AO bakes against Cycles' AO bake: error and time, at equal samples and at equal error.
 
     source scripts/lib/env.sh && ensure_venv 5.3 && $VENV/bin/python scripts/bench_bake.py \
-        [--size 2048] [--samples 16] [--our-samples 8,16,32] [--reference-samples 256] [--scenes scan,lowpoly,occluders] [--out build/bench/bake.json]
+        [--size 2048] [--samples 16] [--our-samples 8,16,32] [--denoised-samples 4,8,16] [--reference-samples 256] \
+        [--scenes scan,lowpoly,occluders] [--out build/bench/bake.json]
 
 Per scene (``addon/blender/bake_scenes.py``): a Cycles AO bake at ``--reference-samples``
 is the reference; GI Layers and Cycles each bake twice at ``--samples`` with different
@@ -20,6 +21,12 @@ Cycles' at ``--samples`` is interpolated in log-log between the two nearest meas
 counts (extrapolated along the end segment outside them); its time there comes from a
 straight line fitted to the measured (samples, seconds). Cycles' time is its bake
 operator's, ours the whole bake including the extraction.
+
+Denoised (``--denoised-samples``, ``denoise="fast"``): a denoised bake is not unbiased
+(the filter trades noise for a little blur), so its equal error is equal MAE against
+the reference, at the sample count where its MAE meets Cycles' at ``--samples``
+(log-log interpolation as above; MAE against a finite reference includes the
+reference's noise, for both). Its seconds include the denoising.
 """
 
 from __future__ import annotations
@@ -64,6 +71,8 @@ def main() -> int:
     p.add_argument("--size", type=int, default=2048)
     p.add_argument("--samples", type=int, default=16)
     p.add_argument("--our-samples", default="8,16,32", help="GI Layers' sample counts (comma-separated)")
+    p.add_argument("--denoised-samples", default="4,8,16",
+                   help="GI Layers' sample counts with denoise=fast (comma-separated; empty: none)")
     p.add_argument("--reference-samples", type=int, default=256)
     p.add_argument("--scenes", default="scan,lowpoly,occluders")
     p.add_argument("--out", type=Path, default=ROOT / "build" / "bench" / "bake.json")
@@ -96,20 +105,42 @@ def main() -> int:
             ours.append({"samples": n, "seconds": seconds, "report": result.report})
             kinds.append(result.kind)
             pairs.append((result.ao, result_again.ao))
+        denoised = []
+        for n in sorted({int(x) for x in args.denoised_samples.split(",") if x.strip()}):
+            started = time.perf_counter()
+            result, _ = bake.bake_uv([name], size, n, margin=0, seed=5, denoise="fast")
+            denoised.append({"samples": n, "seconds": time.perf_counter() - started, "report": result.report})
+            kinds.append(result.kind)
+            pairs.append((result.ao, None))
         inside = both & np.logical_and.reduce([kind == 1 for kind in kinds])
         cycles_stats = {**stats(cycles, ref, inside), "noise_variance": noise_variance(cycles, cycles_again, inside)}
         for o, (a, b) in zip(ours, pairs):
             o.update(stats(a, ref, inside), noise_variance=noise_variance(a, b, inside))
+        for d, (a, _) in zip(denoised, pairs[len(ours):]):
+            d.update(stats(a, ref, inside))
         equal_samples = equal_variance_samples([o["samples"] for o in ours], [o["noise_variance"] for o in ours],
                                                cycles_stats["noise_variance"])
         slope, intercept = np.polyfit([o["samples"] for o in ours], [o["seconds"] for o in ours], 1)
         equal_error_seconds = float(intercept + slope * equal_samples)
         at_cycles_samples = next((o for o in ours if o["samples"] == args.samples), None)
+        denoised_equal = {}
+        if denoised:
+            # MAE falls as samples grow, like the noise variance: the same interpolation, but
+            # not below the fewest samples measured (the blur's bias flattens the curve there,
+            # so extrapolating it says nothing): there the count is an upper bound.
+            n = equal_variance_samples([d["samples"] for d in denoised], [d["mae"] for d in denoised], cycles_stats["mae"])
+            bound = n < denoised[0]["samples"]
+            n = max(n, denoised[0]["samples"])
+            fit = np.polyfit([d["samples"] for d in denoised], [d["seconds"] for d in denoised], 1) if len(denoised) > 1 \
+                else (0.0, denoised[0]["seconds"])
+            seconds = float(fit[1] + fit[0] * n)
+            denoised_equal = {"denoised_equal_error_samples": n, "denoised_equal_error_at_most": bound,
+                              "denoised_equal_error_seconds": seconds, "speedup_denoised_equal_error": cycles_seconds / seconds}
         rows.append({
             "scene": scene_name, "object": name, "size": args.size, "samples": args.samples,
             "reference_samples": args.reference_samples, "texels": int(inside.sum()),
             "mask_differs": int(np.count_nonzero((kinds[0] > 0) != ref_mask)),
-            "ours": ours,
+            "ours": ours, "denoised": denoised, **denoised_equal,
             "cycles": {**cycles_stats, "seconds": cycles_seconds},
             "reference_seconds": ref_seconds,
             "ours_equal_error_samples": equal_samples,
@@ -117,7 +148,7 @@ def main() -> int:
             "speedup_equal_samples": None if at_cycles_samples is None else cycles_seconds / at_cycles_samples["seconds"],
             "speedup_equal_error": cycles_seconds / equal_error_seconds,
         })
-        print(json.dumps({k: v for k, v in rows[-1].items() if k not in ("ours", "cycles")}), flush=True)
+        print(json.dumps({k: v for k, v in rows[-1].items() if k not in ("ours", "cycles", "denoised")}), flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"blender": bpy.app.version_string, "renderer": gl.renderer_info(), "rows": rows}, indent=2))
     print(table(rows))
@@ -138,6 +169,15 @@ def table(rows) -> str:
         lines.append(f"| | | GI Layers, equal error | {r['ours_equal_error_samples']:.1f} | | | | "
                      f"{np.sqrt(c['noise_variance']):.4f} | {r['ours_equal_error_seconds']:.1f} | "
                      f"{r['speedup_equal_error']:.1f}x |")
+        for d in r.get("denoised", ()):
+            speed = f"{c['seconds'] / d['seconds']:.1f}x" if d["samples"] == r["samples"] else ""
+            lines.append(f"| | | GI Layers + denoise | {d['samples']} | {d['mae']:.4f} | {d['bias']:+.4f} | {d['p99']:.3f} | "
+                         f"| {d['seconds']:.1f} | {speed} |")
+        if r.get("denoised"):
+            at_most = "≤ " if r["denoised_equal_error_at_most"] else ""
+            lines.append(f"| | | GI Layers + denoise, equal MAE | {at_most}{r['denoised_equal_error_samples']:.1f} | "
+                         f"{c['mae']:.4f} | | | | {r['denoised_equal_error_seconds']:.1f} | "
+                         f"{'≥ ' if at_most else ''}{r['speedup_denoised_equal_error']:.1f}x |")
     return "\n".join(lines)
 
 

@@ -170,22 +170,28 @@ def store_colors(object_name: str, result: core_bake.VertexBakeResult, attribute
 
 
 def bake_uv(names: list[str], size, samples: int = 128, distance: float | None = None, scene=None, view_layer=None,
-            uv_map: str | None = None, image_name: str | None = None, progress=None, **options):
+            uv_map: str | None = None, image_name: str | None = None, progress=None, denoise: str = "off",
+            denoise_iterations: int = 4, **options):
     """Bake AO of ``names`` (all into one image) and store it as a datablock;
-    returns (result, image)."""
+    returns (result, image). ``denoise``: "off" or "fast" (``core.bake_denoise``),
+    checked before the scene is read."""
+    core_bake.check_denoise(denoise, denoise_iterations)
     inputs = prepare(names, scene, view_layer, uv_map, True, distance)
     options = {**RASTER_RULES, **options}
-    result = core_bake.bake_uv(inputs.scene, inputs.meshes, size, samples, inputs.distance, progress, **options)
+    result = core_bake.bake_uv(inputs.scene, inputs.meshes, size, samples, inputs.distance, progress,
+                               denoise=denoise, denoise_iterations=denoise_iterations, **options)
     result.report["extraction_seconds"] = inputs.extraction_seconds
     image = store_image(result, image_name or f"{names[0]}_AO")
     return result, image
 
 
 def bake_vertices(name: str, samples: int = 128, distance: float | None = None, scene=None, view_layer=None,
-                  domain: str = "POINT", attribute: str = "AO", progress=None, **options):
+                  domain: str = "POINT", attribute: str = "AO", progress=None, denoise: str = "off",
+                  denoise_iterations: int = 4, **options):
+    core_bake.check_denoise(denoise, denoise_iterations)
     inputs = prepare([name], scene, view_layer, None, False, distance)
     result = core_bake.bake_vertices(inputs.scene, inputs.meshes[0], samples, inputs.distance, progress,
-                                     domain=domain, **options)
+                                     domain=domain, denoise=denoise, denoise_iterations=denoise_iterations, **options)
     result.report["extraction_seconds"] = inputs.extraction_seconds
     store_colors(name, result, attribute)
     return result

@@ -16,6 +16,7 @@ from __future__ import annotations
 import bpy
 
 from ..core import bake as core_bake
+from ..core import bake_denoise
 from ..core.errors import GILayersError
 from . import bake, classes
 
@@ -41,6 +42,14 @@ class GILayersBakeSettings(bpy.types.PropertyGroup):
         description=(f"Bake stacked or mirrored UV layouts too (more than {core_bake.SHARED_TEXELS_LIMIT:.0%} of the texels "
                      "covered by two faces; fewer are always baked, with a warning): each such texel is baked from "
                      "the last face covering it"))
+    denoise: bpy.props.EnumProperty(
+        name="Denoise", items=[("off", "Off", "The raw estimate: unbiased, noisy at few samples"),
+                               ("fast", "Fast", "Edge-aware filter on the surface: across UV seams, never across "
+                                                "islands; the margin is filled from the denoised texels")],
+        default="off")
+    denoise_iterations: bpy.props.IntProperty(
+        name="Iterations", default=4, min=1, max=bake_denoise.MAX_ITERATIONS,
+        description="Fast denoiser: a-trous levels for images (4 reach 33 texels), rings of neighbours for vertices")
     domain: bpy.props.EnumProperty(name="Domain", items=[("POINT", "Vertex", ""), ("CORNER", "Face Corner", "")], default="POINT")
     attribute: bpy.props.StringProperty(name="Attribute", default="AO")
     image_name: bpy.props.StringProperty(name="Image", default="", description="Image datablock (empty: <object>_AO)")
@@ -70,7 +79,8 @@ class GI_LAYERS_OT_bake_ao(bpy.types.Operator):
                 inputs = bake.prepare(names, context.scene, context.view_layer, settings.uv_map or None, True, distance)
                 steps = core_bake.iter_bake_uv(inputs.scene, inputs.meshes, (settings.size, settings.size), settings.samples,
                                                inputs.distance, margin=settings.margin, margin_type=settings.margin_type,
-                                               allow_overlap=settings.allow_overlap, **bake.RASTER_RULES)
+                                               allow_overlap=settings.allow_overlap, denoise=settings.denoise,
+                                               denoise_iterations=settings.denoise_iterations, **bake.RASTER_RULES)
                 image_name = settings.image_name or f"{names[0]}_AO"
 
                 def finish(result):
@@ -97,7 +107,8 @@ class GI_LAYERS_OT_bake_ao(bpy.types.Operator):
             for index, name in enumerate(names):
                 inputs = bake.prepare([name], context.scene, context.view_layer, None, False, distance)
                 steps = core_bake.iter_bake_vertices(inputs.scene, inputs.meshes[0], settings.samples, inputs.distance,
-                                                     domain=settings.domain)
+                                                     domain=settings.domain, denoise=settings.denoise,
+                                                     denoise_iterations=settings.denoise_iterations)
                 results[name] = yield from _scaled(steps, index, len(names))
             return results
 
@@ -143,13 +154,15 @@ class GI_LAYERS_OT_bake_ao(bpy.types.Operator):
                 result, image = bake.bake_uv(names, (settings.size, settings.size), settings.samples, distance,
                                              context.scene, context.view_layer, settings.uv_map or None,
                                              settings.image_name or None, margin=settings.margin,
-                                             margin_type=settings.margin_type, allow_overlap=settings.allow_overlap)
+                                             margin_type=settings.margin_type, allow_overlap=settings.allow_overlap,
+                                             denoise=settings.denoise, denoise_iterations=settings.denoise_iterations)
                 self._warn(result)
                 self.report({"INFO"}, f"baked AO into image {image.name!r}")
             else:
                 for name in names:
                     bake.bake_vertices(name, settings.samples, distance, context.scene, context.view_layer,
-                                       settings.domain, settings.attribute)
+                                       settings.domain, settings.attribute, denoise=settings.denoise,
+                                       denoise_iterations=settings.denoise_iterations)
                 self.report({"INFO"}, f"baked AO into colour attribute {settings.attribute!r}")
         except GILayersError as exc:
             self.report({"ERROR"}, str(exc))
@@ -197,6 +210,11 @@ def draw_bake_panel(layout, context) -> None:
         layout.prop(settings, "domain")
         layout.prop(settings, "attribute")
     layout.prop(settings, "samples")
+    col = layout.column(align=True)
+    col.prop(settings, "denoise")
+    sub = col.column(align=True)
+    sub.active = settings.denoise == "fast"
+    sub.prop(settings, "denoise_iterations")
     row = layout.row(heading="AO Distance")
     row.prop(settings, "use_world_distance", text="World")
     sub = row.row()

@@ -27,6 +27,9 @@ UV bake, per tile of the image (memory stays bounded at any size):
    surface samples (``bake_points.frag``) and ``raytrace.ao.trace_ao`` against the whole
    scene's grid, which holds every object within the AO distance of the baked ones
    (other objects occlude too).
+With ``denoise="fast"`` the tiles also keep each texel's face and its centre's surface
+sample (the guides), margin texels are located but not traced, and ``bake_denoise``
+filters the whole image afterwards, then fills the margin from the denoised texels.
 
 Why sub-texel passes: Cycles' bake moves each sample's barycentrics by a random offset
 within the texel (a one-texel box filter; Blender 4.5-5.1 half a texel, measured), so its
@@ -51,6 +54,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from . import gl
+from .denoise import mean_shift
 from .errors import GILayersError
 from .raytrace import grid as grid_build
 from .raytrace.ao import SURFACE_TEXTURES, surface_targets, trace_ao
@@ -251,6 +255,7 @@ class BakeTextures:
     adjacent: object | None
     uv_texels: np.ndarray | None  # (T, 3, 2) float32 UVs in texel units
     count: int
+    adjacency: np.ndarray | None = None  # (T, 4) uint32, UV bakes: ``adjacency``'s neighbours, then their packed corners
 
     @classmethod
     def upload(cls, meshes: list[BakeMesh], size: tuple[int, int] | None = None) -> "BakeTextures":
@@ -281,7 +286,8 @@ class BakeTextures:
             adj[:, 0, 3] = np.concatenate(packs)
             uvs = _texture(uv4, 2, 4, "f4")
             adjacent = _texture(adj, 1, 4, "u4")
-        return cls(_texture(v4, 3, 4, "f4"), _texture(n4, 3, 4, "f4"), uvs, adjacent, uv_texels, count)
+        return cls(_texture(v4, 3, 4, "f4"), _texture(n4, 3, 4, "f4"), uvs, adjacent, uv_texels, count,
+                   None if adjacent is None else adj[:, 0])
 
     def release(self) -> None:
         for tex in (self.vertices, self.normals, self.uvs, self.adjacent):
@@ -358,6 +364,20 @@ class UVBakeResult:
         return np.stack([self.ao, self.ao, self.ao, alpha], axis=-1)
 
 
+def check_denoise(mode, iterations) -> None:
+    """One-line refusals of a bake's denoise settings (``bake_denoise.MODES``,
+    ``bake_denoise.MAX_ITERATIONS``)."""
+    from .bake_denoise import MAX_ITERATIONS, MODES
+
+    if mode == "quality":
+        raise BakeError("denoise=quality (Open Image Denoise) is not available for bakes yet: use off or fast")
+    if mode not in MODES:
+        raise BakeError(f"denoise must be one of {', '.join(MODES)}, got {mode!r}")
+    if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or \
+            not 1 <= iterations <= MAX_ITERATIONS:
+        raise BakeError(f"denoise iterations must be a whole number 1..{MAX_ITERATIONS}, got {iterations!r}")
+
+
 def _tiles(size: tuple[int, int], tile: int):
     w, h = size
     for y0 in range(0, h, tile):
@@ -387,13 +407,17 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
                  margin: int = 16, margin_type: str = "EXTEND", seed: int = 0, subpixel: int = 32, tile: int = 1024,
                  density: float = grid_build.DEFAULT_DENSITY, memory_mb: float = grid_build.DEFAULT_MEMORY_MB,
                  allow_overlap: bool = False, batch: int = 8, conservative: bool = True,
-                 footprint: float = 1.0) -> Iterator[float]:
+                 footprint: float = 1.0, denoise: str = "off", denoise_iterations: int = 4) -> Iterator[float]:
     """UV bake as a generator of progress fractions (for modal operators: one step per
     tile and pass); its return value (``StopIteration.value``) is the ``UVBakeResult``.
     ``scene`` and ``meshes`` are in the same bake frame. ``conservative``: bake every
     texel whose square meets a face, as Blender 5.3 does (False: texels whose centre a
     face covers, as Blender 4.5-5.2). ``footprint``: the width in texels of the square a
-    texel's samples are spread over (1 as Blender 5.2+'s bake, 0.5 as 4.5-5.1's)."""
+    texel's samples are spread over (1 as Blender 5.2+'s bake, 0.5 as 4.5-5.1's).
+    ``denoise``: "fast" filters the island texels across seams and never across islands,
+    then fills the margin from them (``bake_denoise``); "off" keeps the raw estimate."""
+    from . import bake_denoise
+
     w, h = (int(size[0]), int(size[1]))
     if w < 1 or h < 1 or w > 16384 or h > 16384:
         raise BakeError(f"bake size must be 1..16384 texels per side, got {w}x{h}")
@@ -407,6 +431,8 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
         raise BakeError(f"margin type must be one of {', '.join(MARGIN_TYPES)}, got {margin_type!r}")
     if not (np.isfinite(distance) and distance > 0):
         raise BakeError(f"AO distance must be positive, got {distance}")
+    check_denoise(denoise, denoise_iterations)
+    denoising = denoise != "off"
     for m in meshes:
         if m.uv is None:
             raise BakeError(f"object {m.name!r} has no UV map: add one (UV > Unwrap) or bake to vertices")
@@ -514,7 +540,12 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
         jitters = subpixel_offsets(passes) * footprint
         ao = np.zeros((h, w), np.float32)
         kind = np.zeros((h, w), np.uint8)
-        total_work = sum(ids.size > 0 for ids in tile_ids) * passes
+        trace_work = sum(ids.size > 0 for ids in tile_ids) * passes
+        # The denoiser's share of the progress bar, about its share of the time at few samples.
+        total_work = trace_work * (1.0 + (4.0 / samples if denoising else 0.0))
+        guides = None
+        if denoising:
+            guides = bake_denoise.UVGuides.empty((w, h))
         done = 0
         shared_x, shared_y, shared_tri = [], [], []
         locate_seconds = trace_seconds = 0.0
@@ -548,6 +579,12 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
                 ctx.disable(ctx.DEPTH_TEST)
                 loc = np.frombuffer(loc_tex.read(), np.float32).reshape(th, tw, 4)
                 kind[y0:y0 + th, x0:x0 + tw] = np.rint(loc[..., 3]).astype(np.uint8)
+                if denoising:
+                    guides.add_locator(x0, y0, loc, kind[y0:y0 + th, x0:x0 + tw], data.uv_texels)
+                    # Margin texels are filled from the denoised island texels: none is traced.
+                    traced = loc.copy()
+                    traced[..., 3] = np.where(traced[..., 3] == 1.0, 1.0, 0.0)
+                    loc_tex.write(traced.tobytes())
                 room = SHARED_TEXELS_LISTED - sum(a.size for a in shared_x)
                 if tile_index in shared_bits and room > 0:  # the first ones, tile by tile, are listed
                     shared = np.unpackbits(shared_bits[tile_index], count=tw * th).astype(bool).reshape(th, tw)
@@ -569,6 +606,9 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
                                     distance, _seed(seed, tile_index), batch, first_sample=sum(per_pass[:j]))
                     trace_seconds += time.perf_counter() - t3
                     total += part.astype(np.float64) * per_pass[j]
+                    if denoising and j == 0:  # pass 0 samples the texel centres: the guides
+                        guides.add_surfaces(x0, y0, *(np.frombuffer(surfaces[name].read(), np.float32).reshape(th, tw, 4)
+                                                      for name in ("u_surface_position", "u_surface_normal")))
                     done += 1
                     yield done / total_work
             finally:
@@ -576,6 +616,26 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
                 for obj in (loc_fbo, point_fbo, depth, loc_tex, point_tex, surf_fbo, *surfaces.values()):
                     obj.release()
             ao[y0:y0 + th, x0:x0 + tw] = (total / samples).astype(np.float32)
+        denoise_report = {"mode": denoise}
+        if denoising:
+            t4 = time.perf_counter()
+            island, border_edges = bake_denoise.uv_islands(data.uv_texels, data.adjacency, uv_area > 0)
+            denoiser = bake_denoise.UVDenoiser(ao, kind, guides, data, np.concatenate([m.triangles.vertices for m in meshes]),
+                                               island, border_edges, denoise_iterations, tile)
+            steps = denoiser.run()
+            while True:
+                try:
+                    fraction = next(steps)
+                except StopIteration as finished:
+                    denoised = finished.value
+                    break
+                yield (trace_work + fraction * (total_work - trace_work)) / total_work
+            grown = bake_denoise.fill_margin(denoised, kind, guides, denoiser.texel_island, denoiser.triangle_island)
+            denoise_report.update({
+                "iterations": int(denoise_iterations),
+                "mean_shift": round(mean_shift(ao, denoised, kind == 1), 6),
+                **denoiser.report, "margin_grown": grown, "seconds": time.perf_counter() - t4})
+            ao = denoised
         ao[kind == 0] = 0.0
         timings["locate_seconds"] = locate_seconds
         timings["trace_seconds"] = trace_seconds
@@ -600,7 +660,7 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
             "border_triangles": int(np.count_nonzero(border)),
             "texels_inside": int(np.count_nonzero(kind == 1)), "texels_margin": int(np.count_nonzero(kind == 2)),
             "overlapping_texels": overlapping, "shared_texels": shared_report, "warnings": warnings,
-            "grid": grid_stats, **timings,
+            "grid": grid_stats, "denoise": denoise_report, **timings,
         }
         return UVBakeResult(ao, kind, report, warnings)
     finally:
@@ -727,16 +787,18 @@ POINTS_PER_DRAW = 1 << 20
 def _iter_bake_vertices(scene: SceneArrays, mesh: BakeMesh, samples: int, distance: float, domain: str = "POINT",
                        points: int = 16, seed: int = 0, density: float = grid_build.DEFAULT_DENSITY,
                        memory_mb: float = grid_build.DEFAULT_MEMORY_MB,
-                       batch: int = 8) -> Iterator[float]:
+                       batch: int = 8, denoise: str = "off", denoise_iterations: int = 4) -> Iterator[float]:
     """Per-vertex (POINT) or per-corner (CORNER) AO as a generator of progress fractions;
     returns a ``VertexBakeResult``. ``samples`` rays per vertex in all, shared by its
-    ``points`` neighbourhood points."""
+    ``points`` neighbourhood points. ``denoise``: "fast" smooths the values along the
+    mesh where its surface and the values agree (``bake_denoise.smooth_vertices``)."""
     if domain not in DOMAINS:
         raise BakeError(f"domain must be one of {', '.join(DOMAINS)}, got {domain!r}")
     if samples < 1 or points < 1:
         raise BakeError(f"samples and points per vertex must be at least 1, got {samples} and {points}")
     if not (np.isfinite(distance) and distance > 0):
         raise BakeError(f"AO distance must be positive, got {distance}")
+    check_denoise(denoise, denoise_iterations)
     t0 = time.perf_counter()
     tri, weights, group, groups, corner_group = neighbourhood_points(mesh, domain, points, seed)
     rays = max(1, -(-samples // points))
@@ -774,12 +836,18 @@ def _iter_bake_vertices(scene: SceneArrays, mesh: BakeMesh, samples: int, distan
         sums = np.bincount(group, weights=ao, minlength=groups)
         counts = np.bincount(group, minlength=groups)
         per_group = np.divide(sums, counts, out=np.ones(groups), where=counts > 0)
+        denoise_report = {"mode": denoise}
+        if denoise != "off":
+            t2 = time.perf_counter()
+            per_group, denoise_report = _denoise_vertices(mesh, domain, ao, group, groups, corner_group, per_group,
+                                                          counts, denoise_iterations)
+            denoise_report["seconds"] = time.perf_counter() - t2
         values = per_group if domain == "POINT" else per_group[corner_group]
         lonely = int(np.count_nonzero(counts == 0)) if domain == "POINT" else 0
         report = {
             "target": "vertex", "domain": domain, "object": mesh.name, "samples_per_vertex": rays * points,
             "points_per_vertex": points, "rays_per_point": rays, "distance": float(distance), "seed": seed,
-            "values": int(values.size), "vertices_without_faces": lonely, "grid": grid_stats,
+            "values": int(values.size), "vertices_without_faces": lonely, "grid": grid_stats, "denoise": denoise_report,
             "grid_seconds": grid_seconds, "total_seconds": time.perf_counter() - t0,
         }
         return VertexBakeResult(values.astype(np.float32), domain, report)
@@ -787,6 +855,33 @@ def _iter_bake_vertices(scene: SceneArrays, mesh: BakeMesh, samples: int, distan
         data.release()
         if grid is not None:
             grid.release()
+
+
+def _denoise_vertices(mesh: BakeMesh, domain: str, ao: np.ndarray, group: np.ndarray, groups: int,
+                      corner_group: np.ndarray | None, per_group: np.ndarray, counts: np.ndarray, iterations: int):
+    """The groups' values smoothed on the mesh graph, and the report's ``denoise``. Each
+    value's noise is measured from the spread of its points (their sample variance over
+    their count: the variance of the mean, whatever the sampler)."""
+    from . import bake_denoise
+
+    slot_group = (mesh.corner_vertices[mesh.corners] if domain == "POINT" else corner_group[mesh.corners]).astype(np.int64)
+    group_vertex = np.zeros(groups, np.int64)
+    group_vertex[slot_group.ravel()] = mesh.corner_vertices[mesh.corners].ravel()
+    slots = np.bincount(slot_group.ravel(), minlength=groups)[:, None]
+    positions = np.stack([np.bincount(slot_group.ravel(), weights=mesh.triangles.vertices[..., k].ravel(), minlength=groups)
+                          for k in range(3)], axis=1) / np.maximum(slots, 1)
+    normals = np.stack([np.bincount(slot_group.ravel(), weights=mesh.triangles.normals[..., k].ravel(), minlength=groups)
+                        for k in range(3)], axis=1)
+    normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-30)
+    squares = np.bincount(group, weights=ao * ao, minlength=groups)
+    spread = np.maximum(np.divide(squares, counts, out=np.zeros(groups), where=counts > 0) - per_group ** 2, 0.0)
+    variance = np.divide(spread, counts - 1, out=np.full(groups, 0.25), where=counts > 1)
+    a, b = bake_denoise.mesh_graph(slot_group, group_vertex, mesh.vertex_positions)
+    smoothed = bake_denoise.smooth_vertices(per_group, variance, positions, normals, a, b, iterations)
+    smoothed = np.where(counts > 0, smoothed, per_group)
+    baked = counts > 0
+    return smoothed, {"mode": "fast", "iterations": int(iterations), "edges": int(a.size),
+                      "mean_shift": round(mean_shift(per_group, smoothed, baked), 6)}
 
 
 def bake_vertices(scene: SceneArrays, mesh: BakeMesh, samples: int, distance: float,
