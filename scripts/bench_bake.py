@@ -22,6 +22,11 @@ counts (extrapolated along the end segment outside them); its time there comes f
 straight line fitted to the measured (samples, seconds). Cycles' time is its bake
 operator's, ours the whole bake including the extraction.
 
+Cycles + OIDN: Cycles' bake at ``--samples`` through Blender's Denoise node (Open Image
+Denoise, HDR, no guides: a baked image has no normal or albedo pass beside it), as a
+user denoises a baked map in the compositor; its seconds are the bake's plus the node's.
+The node sees the image, not the surface: it averages across UV island borders.
+
 Denoised (``--denoised-samples``, ``denoise="fast"``): a denoised bake is not unbiased
 (the filter trades noise for a little blur), so its equal error is equal MAE against
 the reference, at the sample count where its MAE meets Cycles' at ``--samples``
@@ -80,7 +85,7 @@ def main() -> int:
 
     import bpy
 
-    from addon.blender import bake, bake_scenes
+    from addon.blender import bake, bake_scenes, oidn
     from addon.core import gl
 
     rows = []
@@ -92,6 +97,11 @@ def main() -> int:
         ref, ref_mask, ref_seconds = bake.cycles_bake(name, size, args.reference_samples, 0, seed=7)
         cycles, cycles_mask, cycles_seconds = bake.cycles_bake(name, size, args.samples, 0, seed=11)
         cycles_again, _, _ = bake.cycles_bake(name, size, args.samples, 0, seed=12)
+        if not oidn.available():  # its probe is a render of its own: not the node's time
+            raise SystemExit("this Blender's Denoise node does not denoise")
+        started = time.perf_counter()
+        cycles_oidn = oidn.denoise(cycles[..., None].astype(np.float32), hdr=True)[..., 0]
+        oidn_seconds = time.perf_counter() - started
         builder()
         both = ref_mask & cycles_mask
         ours, kinds, pairs = [], [], []
@@ -114,6 +124,8 @@ def main() -> int:
             pairs.append((result.ao, None))
         inside = both & np.logical_and.reduce([kind == 1 for kind in kinds])
         cycles_stats = {**stats(cycles, ref, inside), "noise_variance": noise_variance(cycles, cycles_again, inside)}
+        oidn_stats = {**stats(cycles_oidn, ref, inside), "seconds": cycles_seconds + oidn_seconds,
+                      "node_seconds": oidn_seconds}
         for o, (a, b) in zip(ours, pairs):
             o.update(stats(a, ref, inside), noise_variance=noise_variance(a, b, inside))
         for d, (a, _) in zip(denoised, pairs[len(ours):]):
@@ -136,19 +148,28 @@ def main() -> int:
             seconds = float(fit[1] + fit[0] * n)
             denoised_equal = {"denoised_equal_error_samples": n, "denoised_equal_error_at_most": bound,
                               "denoised_equal_error_seconds": seconds, "speedup_denoised_equal_error": cycles_seconds / seconds}
+            # The same against Cycles + OIDN's MAE.
+            n = equal_variance_samples([d["samples"] for d in denoised], [d["mae"] for d in denoised], oidn_stats["mae"])
+            bound = n < denoised[0]["samples"]
+            n = max(n, denoised[0]["samples"])
+            seconds = float(fit[1] + fit[0] * n)
+            denoised_equal.update({"oidn_equal_error_samples": n, "oidn_equal_error_at_most": bound,
+                                   "oidn_equal_error_seconds": seconds,
+                                   "speedup_vs_oidn_equal_error": oidn_stats["seconds"] / seconds})
         rows.append({
             "scene": scene_name, "object": name, "size": args.size, "samples": args.samples,
             "reference_samples": args.reference_samples, "texels": int(inside.sum()),
             "mask_differs": int(np.count_nonzero((kinds[0] > 0) != ref_mask)),
             "ours": ours, "denoised": denoised, **denoised_equal,
-            "cycles": {**cycles_stats, "seconds": cycles_seconds},
+            "cycles": {**cycles_stats, "seconds": cycles_seconds}, "cycles_oidn": oidn_stats,
             "reference_seconds": ref_seconds,
             "ours_equal_error_samples": equal_samples,
             "ours_equal_error_seconds": equal_error_seconds,
             "speedup_equal_samples": None if at_cycles_samples is None else cycles_seconds / at_cycles_samples["seconds"],
             "speedup_equal_error": cycles_seconds / equal_error_seconds,
         })
-        print(json.dumps({k: v for k, v in rows[-1].items() if k not in ("ours", "cycles", "denoised")}), flush=True)
+        print(json.dumps({k: v for k, v in rows[-1].items() if k not in ("ours", "cycles", "cycles_oidn", "denoised")}),
+              flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"blender": bpy.app.version_string, "renderer": gl.renderer_info(), "rows": rows}, indent=2))
     print(table(rows))
@@ -178,6 +199,15 @@ def table(rows) -> str:
             lines.append(f"| | | GI Layers + denoise, equal MAE | {at_most}{r['denoised_equal_error_samples']:.1f} | "
                          f"{c['mae']:.4f} | | | | {r['denoised_equal_error_seconds']:.1f} | "
                          f"{'≥ ' if at_most else ''}{r['speedup_denoised_equal_error']:.1f}x |")
+        o = r.get("cycles_oidn")
+        if o:
+            lines.append(f"| | | Cycles + OIDN | {r['samples']} | {o['mae']:.4f} | {o['bias']:+.4f} | {o['p99']:.3f} | | "
+                         f"{o['seconds']:.1f} | 1 |")
+            if r.get("denoised"):
+                at_most = "≤ " if r["oidn_equal_error_at_most"] else ""
+                lines.append(f"| | | GI Layers + denoise, equal MAE | {at_most}{r['oidn_equal_error_samples']:.1f} | "
+                             f"{o['mae']:.4f} | | | | {r['oidn_equal_error_seconds']:.1f} | "
+                             f"{'≥ ' if at_most else ''}{r['speedup_vs_oidn_equal_error']:.1f}x |")
     return "\n".join(lines)
 
 
