@@ -130,7 +130,7 @@ def _positive(kind):
 
 def _bake_parser(sub) -> None:
     from .core.bake import SHARED_TEXELS_LIMIT
-    from .core.bake_denoise import MAX_ITERATIONS, MODES as BAKE_DENOISE_MODES
+    from .core.bake_denoise import MAX_ITERATIONS, MODES as BAKE_DENOISE_MODES, reach as bake_reach
 
     bake = sub.add_parser("bake", help="bake ray-traced AO of objects into an image (UV) or a colour attribute")
     source = bake.add_mutually_exclusive_group(required=True)
@@ -159,7 +159,7 @@ def _bake_parser(sub) -> None:
                       help="off (the raw, unbiased estimate) or fast (edge-aware, across UV seams and never across "
                            "islands; the margin filled from the denoised texels; vertex bakes along the mesh)")
     bake.add_argument("--denoise-iterations", type=int, default=4,
-                      help=f"fast denoiser: a-trous levels for images (4 reach 33 texels), rings for vertices "
+                      help=f"fast denoiser: a-trous levels for images (4 reach {bake_reach(4)} texels), rings for vertices "
                            f"(1..{MAX_ITERATIONS}, default 4)")
     bake.add_argument("--allow-overlap", action="store_true",
                       help=f"bake stacked or mirrored UV layouts too (over {100 * SHARED_TEXELS_LIMIT:g}%% of the texels "

@@ -22,10 +22,12 @@ counts (extrapolated along the end segment outside them); its time there comes f
 straight line fitted to the measured (samples, seconds). Cycles' time is its bake
 operator's, ours the whole bake including the extraction.
 
-Cycles + OIDN: Cycles' bake at ``--samples`` through Blender's Denoise node (Open Image
-Denoise, HDR, no guides: a baked image has no normal or albedo pass beside it), as a
-user denoises a baked map in the compositor; its seconds are the bake's plus the node's.
-The node sees the image, not the surface: it averages across UV island borders.
+Cycles + OIDN: Cycles' bake at ``--samples`` (with a 16-texel margin, so the node does
+not average island borders with the black outside them; same seed, so the same island
+texels) through Blender's Denoise node (Open Image Denoise, HDR, no guides: a baked image
+has no normal or albedo pass beside it), as a user denoises a baked map in the
+compositor; its seconds are that bake's plus the node's. The node sees the image, not
+the surface: it averages across UV seams and between islands side by side.
 
 Denoised (``--denoised-samples``, ``denoise="fast"``): a denoised bake is not unbiased
 (the filter trades noise for a little blur), so its equal error is equal MAE against
@@ -88,6 +90,8 @@ def main() -> int:
     from addon.blender import bake, bake_scenes, oidn
     from addon.core import gl
 
+    if not oidn.available():  # its probe is a render of its own: never inside a timing
+        raise SystemExit("this Blender's Denoise node does not denoise: the Cycles + OIDN peer cannot run")
     rows = []
     for scene_name in args.scenes.split(","):
         builder = bake_scenes.SCENES[scene_name]
@@ -97,10 +101,9 @@ def main() -> int:
         ref, ref_mask, ref_seconds = bake.cycles_bake(name, size, args.reference_samples, 0, seed=7)
         cycles, cycles_mask, cycles_seconds = bake.cycles_bake(name, size, args.samples, 0, seed=11)
         cycles_again, _, _ = bake.cycles_bake(name, size, args.samples, 0, seed=12)
-        if not oidn.available():  # its probe is a render of its own: not the node's time
-            raise SystemExit("this Blender's Denoise node does not denoise")
+        with_margin, _, with_margin_seconds = bake.cycles_bake(name, size, args.samples, 16, seed=11)
         started = time.perf_counter()
-        cycles_oidn = oidn.denoise(cycles[..., None].astype(np.float32), hdr=True)[..., 0]
+        cycles_oidn = oidn.denoise(with_margin[..., None].astype(np.float32), hdr=True)[..., 0]
         oidn_seconds = time.perf_counter() - started
         builder()
         both = ref_mask & cycles_mask
@@ -116,6 +119,8 @@ def main() -> int:
             kinds.append(result.kind)
             pairs.append((result.ao, result_again.ao))
         denoised = []
+        if args.denoised_samples.strip():  # compiles the denoiser's shaders outside the timings
+            bake.bake_uv([name], (64, 64), 1, margin=0, denoise="fast")
         for n in sorted({int(x) for x in args.denoised_samples.split(",") if x.strip()}):
             started = time.perf_counter()
             result, _ = bake.bake_uv([name], size, n, margin=0, seed=5, denoise="fast")
@@ -124,7 +129,7 @@ def main() -> int:
             pairs.append((result.ao, None))
         inside = both & np.logical_and.reduce([kind == 1 for kind in kinds])
         cycles_stats = {**stats(cycles, ref, inside), "noise_variance": noise_variance(cycles, cycles_again, inside)}
-        oidn_stats = {**stats(cycles_oidn, ref, inside), "seconds": cycles_seconds + oidn_seconds,
+        oidn_stats = {**stats(cycles_oidn, ref, inside), "seconds": with_margin_seconds + oidn_seconds,
                       "node_seconds": oidn_seconds}
         for o, (a, b) in zip(ours, pairs):
             o.update(stats(a, ref, inside), noise_variance=noise_variance(a, b, inside))
@@ -202,10 +207,10 @@ def table(rows) -> str:
         o = r.get("cycles_oidn")
         if o:
             lines.append(f"| | | Cycles + OIDN | {r['samples']} | {o['mae']:.4f} | {o['bias']:+.4f} | {o['p99']:.3f} | | "
-                         f"{o['seconds']:.1f} | 1 |")
+                         f"{o['seconds']:.1f} | |")
             if r.get("denoised"):
                 at_most = "≤ " if r["oidn_equal_error_at_most"] else ""
-                lines.append(f"| | | GI Layers + denoise, equal MAE | {at_most}{r['oidn_equal_error_samples']:.1f} | "
+                lines.append(f"| | | GI Layers + denoise, equal MAE to Cycles + OIDN | {at_most}{r['oidn_equal_error_samples']:.1f} | "
                              f"{o['mae']:.4f} | | | | {r['oidn_equal_error_seconds']:.1f} | "
                              f"{'≥ ' if at_most else ''}{r['speedup_vs_oidn_equal_error']:.1f}x |")
     return "\n".join(lines)

@@ -49,7 +49,8 @@ class GILayersBakeSettings(bpy.types.PropertyGroup):
         default="off")
     denoise_iterations: bpy.props.IntProperty(
         name="Iterations", default=4, min=1, max=bake_denoise.MAX_ITERATIONS,
-        description="Fast denoiser: a-trous levels for images (4 reach 33 texels), rings of neighbours for vertices")
+        description=f"Fast denoiser: a-trous levels for images (4 reach {bake_denoise.reach(4)} texels), "
+                    "rings of neighbours for vertices")
     domain: bpy.props.EnumProperty(name="Domain", items=[("POINT", "Vertex", ""), ("CORNER", "Face Corner", "")], default="POINT")
     attribute: bpy.props.StringProperty(name="Attribute", default="AO")
     image_name: bpy.props.StringProperty(name="Image", default="", description="Image datablock (empty: <object>_AO)")

@@ -621,7 +621,7 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
             t4 = time.perf_counter()
             island, border_edges = bake_denoise.uv_islands(data.uv_texels, data.adjacency, uv_area > 0)
             denoiser = bake_denoise.UVDenoiser(ao, kind, guides, data, np.concatenate([m.triangles.vertices for m in meshes]),
-                                               island, border_edges, denoise_iterations, tile)
+                                               island, border_edges, denoise_iterations, max(16, int(tile)))
             steps = denoiser.run()
             while True:
                 try:
@@ -630,11 +630,12 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
                     denoised = finished.value
                     break
                 yield (trace_work + fraction * (total_work - trace_work)) / total_work
-            grown = bake_denoise.fill_margin(denoised, kind, guides, denoiser.texel_island, denoiser.triangle_island)
+            margin_counts = bake_denoise.fill_margin(denoised, kind, guides, denoiser.texel_island,
+                                                     denoiser.triangle_island)
             denoise_report.update({
                 "iterations": int(denoise_iterations),
                 "mean_shift": round(mean_shift(ao, denoised, kind == 1), 6),
-                **denoiser.report, "margin_grown": grown, "seconds": time.perf_counter() - t4})
+                **denoiser.report, **margin_counts, "seconds": time.perf_counter() - t4})
             ao = denoised
         ao[kind == 0] = 0.0
         timings["locate_seconds"] = locate_seconds

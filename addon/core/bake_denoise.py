@@ -44,9 +44,14 @@ from . import bake as core_bake
 from . import denoise, gl
 
 MODES = ("off", "fast")
-# Every island is filtered with room of the filter's reach around it, 131 texels at 6
-# levels (a quarter of a 512^2 image); 7 and 8 levels would make it 260 and 517.
+# Every island is filtered with room of the filter's reach around it, 126 texels at 6
+# levels (a quarter of a 512^2 image); 7 and 8 levels would make it 254 and 510.
 MAX_ITERATIONS = 6
+# The largest canvas, in image sizes, a bake is denoised on (each canvas texel costs 13 B
+# of host memory and a texel of filtering): layouts of thousands of tiny islands (a
+# Lightmap Pack of a dense mesh) are refused rather than filtered at many times the
+# image's cost.
+CANVAS_LIMIT = 8
 # Neighbours farther apart on the object than this many times their distance in the
 # image (in texel world sizes) are not the same surface: an island folded back on itself
 # in UV space (two arms side by side). Islands never meet on the canvas, so this is a
@@ -250,6 +255,12 @@ class UVDenoiser:
         lo, hi = lo - room, hi + 1 + room
         sizes = hi - lo
         origins, (cw, ch) = pack(sizes, max(self.tile, int(sizes[:, 0].max())))
+        if cw * ch > CANVAS_LIMIT * self.ao.size:
+            raise core_bake.BakeError(
+                f"denoising this layout needs a canvas of {cw}x{ch} texels, {cw * ch / self.ao.size:.0f}x the "
+                f"image ({count:,} UV islands, each with {room} texels of room around it), over the limit of "
+                f"{CANVAS_LIMIT}x: bake with fewer islands (UV > Pack Islands after joining seams), fewer "
+                "denoise iterations, or --denoise off")
         offsets = origins - lo
         rects = np.concatenate([origins, origins + sizes], axis=1)
         source = np.full((ch, cw), -1, np.int64)
@@ -362,21 +373,24 @@ class UVDenoiser:
 
 
 def fill_margin(out: np.ndarray, kind: np.ndarray, guides: UVGuides, texel_island: np.ndarray,
-                island: np.ndarray) -> int:
+                island: np.ndarray) -> dict:
     """Margin texels from denoised island texels, in place: each takes the island texel
     (of the island its locator point lies on) nearest to that point: for an extend
     margin the island's nearest border texel, as Blender extends it; for an
     adjacent-faces margin the texel of the neighbouring island where the margin's
-    unfolded point lies, a denoised estimate of the surface across the edge. Returns
-    how many had no such texel within two texels and were grown from their filled
-    neighbours instead."""
+    unfolded point lies, a denoised estimate of the surface across the edge. Those with
+    no such texel within two texels are grown from their filled neighbours; any still
+    left (a margin reaching in from an island outside the image, with no baked texel
+    beside it) are marked unbaked in ``kind``, never left black as if baked. Returns
+    the counts grown and unfilled."""
+    counts = {"margin_grown": 0, "margin_unfilled": 0}
     if not guides.margin_texels:
-        return 0
+        return counts
     h, w = out.shape
     flat = out.reshape(-1)
     texels = np.concatenate(guides.margin_texels)
     if texels.size == 0:
-        return 0
+        return counts
     points = np.concatenate(guides.margin_points).astype(np.float64)
     want = island[np.concatenate(guides.margin_triangles)]
     base = np.floor(points).astype(np.int64)
@@ -415,7 +429,8 @@ def fill_margin(out: np.ndarray, kind: np.ndarray, guides: UVGuides, texel_islan
         flat[missing[now]] = (total[now] / count[now]).astype(flat.dtype)
         filled[missing[now]] = True
         missing = missing[~now]
-    return grown
+    kind.reshape(-1)[missing] = 0
+    return {"margin_grown": grown - int(missing.size), "margin_unfilled": int(missing.size)}
 
 
 # -- vertex bakes -----------------------------------------------------------------------------------
@@ -461,7 +476,10 @@ def smooth_vertices(values: np.ndarray, variance: np.ndarray, positions: np.ndar
         return v
     d = positions[b].astype(np.float64) - positions[a]
     length2 = np.einsum("ij,ij->i", d, d)
-    scale2 = max(float(np.median(length2)), 1e-30)
+    # The typical edge: over real edges only (vertices split at seams are joined by
+    # zero-length edges, which on split or flat-shaded meshes can be most of them).
+    real = length2 > 0
+    scale2 = max(float(np.median(length2[real])), 1e-30) if real.any() else 1e-30
     n = normals.astype(np.float64)
     facing = np.clip(np.einsum("ij,ij->i", n[a], n[b]), 0.0, 1.0)
     geometric = np.exp(-0.5 * length2 / scale2) * facing ** NORMAL_POWER

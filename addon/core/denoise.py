@@ -70,11 +70,10 @@ class Footprint:
 
 def reach(iterations: int, luminance_stops: tuple[float, ...] = LUMINANCE_STOPS) -> int:
     """How many texels away a texel's denoised value can draw from: each level's 5x5
-    taps at twice its step, plus the 3x3 variance smoothing of each level with a
-    luminance stop, plus the 7x7 variance pass a schedule stopping on its first level
-    runs first. Tiles filtered with an apron this wide join without seams."""
-    stops = [luminance_stops[min(level, len(luminance_stops) - 1)] for level in range(int(iterations))]
-    return 2 * ((1 << int(iterations)) - 1) + sum(s > 0 for s in stops) + (3 if stops and stops[0] > 0 else 0)
+    taps at twice its step (its 3x3 variance smoothing lies within them), plus the 7x7
+    variance pass a schedule stopping on its first level runs first. Tiles filtered
+    with an apron this wide join without seams."""
+    return 2 * ((1 << int(iterations)) - 1) + (3 if luminance_stops[0] > 0 else 0)
 
 
 def camera_footprint(camera, size: tuple[int, int]) -> Footprint:
