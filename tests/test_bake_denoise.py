@@ -280,3 +280,25 @@ def test_the_cli_and_the_operator_denoise_bakes(tmp_path, monkeypatch):
         assert runs == [3] and "Cube_AO" in bpy.data.images
     finally:
         addon.unregister()
+
+
+def test_a_layout_of_thousands_of_tiny_islands_is_refused_in_one_line():
+    """1,600 separate quads, each its own island of a few texels: every island needs the
+    filter's reach of room around it, a canvas hundreds of times the image. Refused
+    before the filter runs, with what to do; the raw bake of the same layout works."""
+    n = 40
+    corners_xy = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float64)
+    cells = np.stack(np.meshgrid(np.arange(n), np.arange(n)), -1).reshape(-1, 2).astype(np.float64)
+    verts = np.concatenate([np.concatenate([(cells[:, None] + corners_xy[None] * 0.8) / n,
+                                            np.zeros((n * n, 4, 1))], -1).reshape(-1, 3)])
+    corners = np.arange(4 * n * n)
+    quads = corners.reshape(-1, 4)
+    mesh = build_mesh("tiles", verts, corners, np.tile([0.0, 0.0, 1.0], (corners.size, 1)),
+                      np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]]))
+    uv = verts[corners][:, :2]
+    scene = scene_with([mesh], 0.5)
+    baked = core_bake.bake_mesh("tiles", mesh, np.eye(4), uv)
+    assert core_bake.bake_uv(scene, [baked], (128, 128), 1, 0.5, margin=0).report["texels_inside"] > 0
+    with pytest.raises(BakeError, match=r"canvas of \d+x\d+ texels, \d+x the image \(1,600 UV islands") as error:
+        core_bake.bake_uv(scene, [baked], (128, 128), 1, 0.5, margin=0, denoise="fast")
+    assert "\n" not in str(error.value)
