@@ -181,6 +181,13 @@ def main() -> int:
     return 0
 
 
+def _equal_mae_line(label: str, mae: float, samples: float, at_most: bool, seconds: float, speedup: float) -> str:
+    """A table row: our denoised bake's samples and time at a peer's MAE ("≤"/"≥" where
+    even the fewest samples measured beat it)."""
+    return (f"| | | {label} | {'≤ ' if at_most else ''}{samples:.1f} | {mae:.4f} | | | | {seconds:.1f} | "
+            f"{'≥ ' if at_most else ''}{speedup:.1f}x |")
+
+
 def table(rows) -> str:
     lines = ["| scene | texels | method | samples | MAE | bias | p99 | noise σ | seconds | speed-up |",
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -200,19 +207,17 @@ def table(rows) -> str:
             lines.append(f"| | | GI Layers + denoise | {d['samples']} | {d['mae']:.4f} | {d['bias']:+.4f} | {d['p99']:.3f} | "
                          f"| {d['seconds']:.1f} | {speed} |")
         if r.get("denoised"):
-            at_most = "≤ " if r["denoised_equal_error_at_most"] else ""
-            lines.append(f"| | | GI Layers + denoise, equal MAE | {at_most}{r['denoised_equal_error_samples']:.1f} | "
-                         f"{c['mae']:.4f} | | | | {r['denoised_equal_error_seconds']:.1f} | "
-                         f"{'≥ ' if at_most else ''}{r['speedup_denoised_equal_error']:.1f}x |")
+            lines.append(_equal_mae_line("GI Layers + denoise, equal MAE", c["mae"], r["denoised_equal_error_samples"],
+                                         r["denoised_equal_error_at_most"], r["denoised_equal_error_seconds"],
+                                         r["speedup_denoised_equal_error"]))
         o = r.get("cycles_oidn")
         if o:
             lines.append(f"| | | Cycles + OIDN | {r['samples']} | {o['mae']:.4f} | {o['bias']:+.4f} | {o['p99']:.3f} | | "
                          f"{o['seconds']:.1f} | |")
             if r.get("denoised"):
-                at_most = "≤ " if r["oidn_equal_error_at_most"] else ""
-                lines.append(f"| | | GI Layers + denoise, equal MAE to Cycles + OIDN | {at_most}{r['oidn_equal_error_samples']:.1f} | "
-                             f"{o['mae']:.4f} | | | | {r['oidn_equal_error_seconds']:.1f} | "
-                             f"{'≥ ' if at_most else ''}{r['speedup_vs_oidn_equal_error']:.1f}x |")
+                lines.append(_equal_mae_line("GI Layers + denoise, equal MAE to Cycles + OIDN", o["mae"],
+                                             r["oidn_equal_error_samples"], r["oidn_equal_error_at_most"],
+                                             r["oidn_equal_error_seconds"], r["speedup_vs_oidn_equal_error"]))
     return "\n".join(lines)
 
 

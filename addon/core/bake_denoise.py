@@ -50,8 +50,10 @@ MAX_ITERATIONS = 6
 # The largest canvas, in image sizes, a bake is denoised on (each canvas texel costs 13 B
 # of host memory and a texel of filtering): layouts of thousands of tiny islands (a
 # Lightmap Pack of a dense mesh) are refused rather than filtered at many times the
-# image's cost.
+# image's cost. A canvas up to CANVAS_FREE texels (55 MB) is always allowed: it is at
+# least a tile wide, many times a small image.
 CANVAS_LIMIT = 8
+CANVAS_FREE = 1 << 22
 # Neighbours farther apart on the object than this many times their distance in the
 # image (in texel world sizes) are not the same surface: an island folded back on itself
 # in UV space (two arms side by side). Islands never meet on the canvas, so this is a
@@ -255,7 +257,7 @@ class UVDenoiser:
         lo, hi = lo - room, hi + 1 + room
         sizes = hi - lo
         origins, (cw, ch) = pack(sizes, max(self.tile, int(sizes[:, 0].max())))
-        if cw * ch > CANVAS_LIMIT * self.ao.size:
+        if cw * ch > max(CANVAS_LIMIT * self.ao.size, CANVAS_FREE):
             raise core_bake.BakeError(
                 f"denoising this layout needs a canvas of {cw}x{ch} texels, {cw * ch / self.ao.size:.0f}x the "
                 f"image ({count:,} UV islands, each with {room} texels of room around it), over the limit of "
