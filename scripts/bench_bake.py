@@ -142,25 +142,12 @@ def main() -> int:
         at_cycles_samples = next((o for o in ours if o["samples"] == args.samples), None)
         denoised_equal = {}
         if denoised:
-            # MAE falls as samples grow, like the noise variance: the same interpolation, but
-            # not below the fewest samples measured (the blur's bias flattens the curve there,
-            # so extrapolating it says nothing): there the count is an upper bound.
-            n = equal_variance_samples([d["samples"] for d in denoised], [d["mae"] for d in denoised], cycles_stats["mae"])
-            bound = n < denoised[0]["samples"]
-            n = max(n, denoised[0]["samples"])
             fit = np.polyfit([d["samples"] for d in denoised], [d["seconds"] for d in denoised], 1) if len(denoised) > 1 \
                 else (0.0, denoised[0]["seconds"])
-            seconds = float(fit[1] + fit[0] * n)
-            denoised_equal = {"denoised_equal_error_samples": n, "denoised_equal_error_at_most": bound,
-                              "denoised_equal_error_seconds": seconds, "speedup_denoised_equal_error": cycles_seconds / seconds}
-            # The same against Cycles + OIDN's MAE.
-            n = equal_variance_samples([d["samples"] for d in denoised], [d["mae"] for d in denoised], oidn_stats["mae"])
-            bound = n < denoised[0]["samples"]
-            n = max(n, denoised[0]["samples"])
-            seconds = float(fit[1] + fit[0] * n)
-            denoised_equal.update({"oidn_equal_error_samples": n, "oidn_equal_error_at_most": bound,
-                                   "oidn_equal_error_seconds": seconds,
-                                   "speedup_vs_oidn_equal_error": oidn_stats["seconds"] / seconds})
+            at_cycles = denoised_at_mae(denoised, fit, cycles_stats["mae"])
+            at_oidn = denoised_at_mae(denoised, fit, oidn_stats["mae"])
+            denoised_equal = {"denoised_equal": {**at_cycles, "speedup": cycles_seconds / at_cycles["seconds"]},
+                              "oidn_equal": {**at_oidn, "speedup": oidn_stats["seconds"] / at_oidn["seconds"]}}
         rows.append({
             "scene": scene_name, "object": name, "size": args.size, "samples": args.samples,
             "reference_samples": args.reference_samples, "texels": int(inside.sum()),
@@ -181,11 +168,26 @@ def main() -> int:
     return 0
 
 
-def _equal_mae_line(label: str, mae: float, samples: float, at_most: bool, seconds: float, speedup: float) -> str:
+def denoised_at_mae(denoised, fit, mae: float) -> dict:
+    """Our denoised bake's sample count and time at a peer's MAE. MAE falls as samples
+    grow, like the noise variance: the same interpolation, but not below the fewest
+    samples measured (the blur's bias flattens the curve there, so extrapolating it says
+    nothing): there the count is an upper bound (``at_most``). Past the most samples
+    measured it is extrapolated along the end segment (``extrapolated``)."""
+    counts = [d["samples"] for d in denoised]
+    n = equal_variance_samples(counts, [d["mae"] for d in denoised], mae)
+    at_most = n < counts[0]
+    n = max(n, counts[0])
+    return {"samples": n, "at_most": bool(at_most), "extrapolated": bool(n > counts[-1]),
+            "seconds": float(fit[1] + fit[0] * n)}
+
+
+def _equal_mae_line(label: str, mae: float, at: dict) -> str:
     """A table row: our denoised bake's samples and time at a peer's MAE ("≤"/"≥" where
-    even the fewest samples measured beat it)."""
-    return (f"| | | {label} | {'≤ ' if at_most else ''}{samples:.1f} | {mae:.4f} | | | | {seconds:.1f} | "
-            f"{'≥ ' if at_most else ''}{speedup:.1f}x |")
+    even the fewest samples measured beat it, "~" where extrapolated past the most)."""
+    mark = "≤ " if at["at_most"] else "~" if at["extrapolated"] else ""
+    return (f"| | | {label} | {mark}{at['samples']:.1f} | {mae:.4f} | | | | {at['seconds']:.1f} | "
+            f"{'≥ ' if at['at_most'] else '~' if at['extrapolated'] else ''}{at['speedup']:.1f}x |")
 
 
 def table(rows) -> str:
@@ -207,17 +209,13 @@ def table(rows) -> str:
             lines.append(f"| | | GI Layers + denoise | {d['samples']} | {d['mae']:.4f} | {d['bias']:+.4f} | {d['p99']:.3f} | "
                          f"| {d['seconds']:.1f} | {speed} |")
         if r.get("denoised"):
-            lines.append(_equal_mae_line("GI Layers + denoise, equal MAE", c["mae"], r["denoised_equal_error_samples"],
-                                         r["denoised_equal_error_at_most"], r["denoised_equal_error_seconds"],
-                                         r["speedup_denoised_equal_error"]))
+            lines.append(_equal_mae_line("GI Layers + denoise, equal MAE", c["mae"], r["denoised_equal"]))
         o = r.get("cycles_oidn")
         if o:
             lines.append(f"| | | Cycles + OIDN | {r['samples']} | {o['mae']:.4f} | {o['bias']:+.4f} | {o['p99']:.3f} | | "
                          f"{o['seconds']:.1f} | |")
             if r.get("denoised"):
-                lines.append(_equal_mae_line("GI Layers + denoise, equal MAE to Cycles + OIDN", o["mae"],
-                                             r["oidn_equal_error_samples"], r["oidn_equal_error_at_most"],
-                                             r["oidn_equal_error_seconds"], r["speedup_vs_oidn_equal_error"]))
+                lines.append(_equal_mae_line("GI Layers + denoise, equal MAE to Cycles + OIDN", o["mae"], r["oidn_equal"]))
     return "\n".join(lines)
 
 
