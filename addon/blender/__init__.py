@@ -10,15 +10,11 @@ from ..core import denoise as _denoise
 
 
 def _quality_denoiser(image: np.ndarray, normal: np.ndarray | None) -> np.ndarray:
-    """OIDN with the surface normal as guide and a white albedo where there is a
-    surface (the layers are colour-free light fractions), HDR values allowed."""
+    """OIDN with the surface normal as guide (and so a white albedo where there is a
+    surface: the layers are colour-free light fractions), HDR values allowed."""
     from . import oidn
 
-    albedo = None
-    if normal is not None:
-        covered = np.any(normal != 0, axis=-1, keepdims=True)
-        albedo = np.repeat(covered.astype(np.float32), 3, axis=-1)
-    return oidn.denoise(image, normal, albedo, hdr=True)
+    return oidn.denoise(image, normal, hdr=True)
 
 
 _denoise.QUALITY_DENOISER = _quality_denoiser

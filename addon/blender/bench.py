@@ -300,16 +300,14 @@ def cached_peer(source: Source, scene, samples: int) -> tuple[np.ndarray, np.nda
     return layers["ao"][..., 0], layers["normal"], report["render_seconds"]
 
 
-def oidn_peer(ao: np.ndarray, normal: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, float]:
+def oidn_peer(ao: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, float]:
     """Cycles' AO through Blender's Denoise node as a user would wire it: HDR, the
-    Normal pass as normal guide and a white albedo where a surface is (AO has no
+    Normal pass as normal guide and so a white albedo where a surface is (AO has no
     colour); returns the denoised AO and the node's time (measured, never cached)."""
-    covered = (depth < COVERED_BELOW)[..., None]
-    albedo = np.where(covered, np.float32(1.0), np.float32(0.0)) * np.ones((1, 1, 3), np.float32)
     if not oidn.available():  # its probe is a render of its own: not the node's time
         raise GILayersError("this Blender's Denoise node does not denoise: run with --no-oidn-peers")
     t0 = time.perf_counter()
-    out = oidn.denoise(ao[..., None].astype(np.float32), normal.astype(np.float32), albedo, hdr=True)
+    out = oidn.denoise(ao[..., None].astype(np.float32), normal.astype(np.float32), hdr=True)
     return out[..., 0], time.perf_counter() - t0
 
 
@@ -406,7 +404,7 @@ def bench_source(source: Source, args, methods: list[str], progress: Progress, r
                       ("Cycles error", error_colors(error_image(ao, ref)))]
         progress.step(f"{source.name} cycles {spp} spp", f"MAE {row['mae']:.4f} {seconds:.1f} s")
         if args.oidn_peers:
-            denoised, node_seconds = oidn_peer(ao, normal, ref["depth"])
+            denoised, node_seconds = oidn_peer(ao, normal)
             row = {"scene": source.name, "method": PEERS[1], "point": f"{spp} spp",
                    "frame_s": seconds + node_seconds, "ao_s": seconds + node_seconds,
                    "passes_s": {"cycles": seconds, "denoise": node_seconds}, "samples": spp,

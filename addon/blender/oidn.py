@@ -58,8 +58,8 @@ def denoise(color, normal=None, albedo=None, hdr: bool = True, inside_render: bo
     ``normal`` (H, W, 3; world or view space) and ``albedo`` (H, W, 3) are optional
     guides: OIDN keeps edges where they have them. OIDN uses a normal only with an
     albedo (a normal alone changes nothing, measured), so a normal without one gets a
-    white albedo, the right one for AO-like layers (better than a coloured one,
-    measured). Guides are taken as noise-free (the node's prefilter None; ours come
+    white albedo where the normal is not zero (a surface; 0 on background), the right
+    one for AO-like layers (better than a coloured one, measured). Guides are taken as noise-free (the node's prefilter None; ours come
     from rasterised passes), as OIDN's documentation advises for clean guides:
     Accurate, which denoises them first, is 3x slower for 1% less error, and Fast,
     which denoises them with the image, is worse (measured).
@@ -83,7 +83,8 @@ def denoise(color, normal=None, albedo=None, hdr: bool = True, inside_render: bo
         raise GILayersError(f"Blender {bpy.app.version_string} has no Open Image Denoise (its compositor's "
                             "Denoise node passes images through): use a blender.org build")
     if normal is not None and albedo is None:
-        guides["Albedo"] = np.ones(color.shape[:2] + (3,), np.float32)
+        surface = np.any(np.asarray(normal) != 0, axis=-1, keepdims=True)
+        guides["Albedo"] = np.repeat(surface.astype(np.float32), 3, axis=-1)
     rgb = np.broadcast_to(color, color.shape[:2] + (3,))
     out = _run({"Image": rgb, **{k: v for k, v in guides.items() if v is not None}}, hdr, inside_render)
     return np.ascontiguousarray(out[..., :color.shape[2]], dtype=color.dtype)

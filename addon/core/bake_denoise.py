@@ -196,11 +196,7 @@ class Canvas:
         return self.source.shape[1], self.source.shape[0]
 
 
-def _tiles(size: tuple[int, int], tile: int):
-    w, h = size
-    for y0 in range(0, h, tile):
-        for x0 in range(0, w, tile):
-            yield x0, y0, min(tile, w - x0), min(tile, h - y0)
+_tiles = core_bake._tiles  # the canvas is tiled as the bake's image is
 
 
 class UVDenoiser:
