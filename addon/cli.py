@@ -197,7 +197,7 @@ def cmd_bake(args) -> int:
 
     from .blender import bake
 
-    for group, out, report_path in zip(groups, outs, reports):
+    for group, out, report_path in zip(groups, outs, reports, strict=True):
         if args.target == "vertex":
             result = bake.bake_vertices(group[0], args.samples, args.distance, domain=args.domain,
                                         attribute=args.attribute, seed=args.seed, denoise=args.denoise,

@@ -131,9 +131,9 @@ def main() -> int:
         cycles_stats = {**stats(cycles, ref, inside), "noise_variance": noise_variance(cycles, cycles_again, inside)}
         oidn_stats = {**stats(cycles_oidn, ref, inside), "seconds": with_margin_seconds + oidn_seconds,
                       "node_seconds": oidn_seconds}
-        for o, (a, b) in zip(ours, pairs):
+        for o, (a, b) in zip(ours, pairs[:len(ours)], strict=True):
             o.update(stats(a, ref, inside), noise_variance=noise_variance(a, b, inside))
-        for d, (a, _) in zip(denoised, pairs[len(ours):]):
+        for d, (a, _) in zip(denoised, pairs[len(ours):], strict=True):
             d.update(stats(a, ref, inside))
         equal_samples = equal_variance_samples([o["samples"] for o in ours], [o["noise_variance"] for o in ours],
                                                cycles_stats["noise_variance"])

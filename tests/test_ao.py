@@ -15,7 +15,7 @@ AO_LAYERS = [name for name in GRAPH.layer_specs if name.startswith("ao_")]
 FLOAT_NOISE = 1e-4  # float32 view-space reconstruction, relative to the values' spread
 
 
-def box_on_floor(offset=np.zeros(3), unit=1.0):
+def box_on_floor(offset=(0.0, 0.0, 0.0), unit=1.0):
     """A unit box on a floor, seen from above at 50 degrees; everything times ``unit``."""
     camera_to_world = translation(*offset) @ rotation_x(np.radians(50)) @ translation(0, 0, 5 * unit)
     world_to_camera = np.linalg.inv(camera_to_world)

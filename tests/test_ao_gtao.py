@@ -40,7 +40,7 @@ def oblique_plane(**camera):
     return scene_of([(quad(200.0), translation(z=-6) @ rotation_x(-1.0))], resolution=(160, 120), **camera)
 
 
-def corner_scene(offset=np.zeros(3), factor=1.0, resolution=(160, 120)):
+def corner_scene(offset=(0.0, 0.0, 0.0), factor=1.0, resolution=(160, 120)):
     floor, wall = corner_meshes(wall_height=WALL_HEIGHT, width=2 * WALL_HALF_WIDTH)
     position = np.asarray(CORNER_CAMERA["position"]) * factor + offset
     target = np.asarray(CORNER_CAMERA["target"]) * factor + offset

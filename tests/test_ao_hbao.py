@@ -6,6 +6,8 @@ is checked against a numpy model of that estimator evaluated on the exact geomet
 (``synthetic_ao.hbao_model``). Cycles is compared separately, as a measurement.
 """
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -77,7 +79,7 @@ def test_a_concave_corner_matches_the_horizon_integral(corner):
     steps = HBAOPass.parameters["steps"].default
     measured, errors, ao = corner_errors(corner, MODEL_SAMPLING)
     spread = np.array([ao[row, COLUMNS].std() for row, _ in chosen])
-    for (row, x), value, error, sd in zip(chosen, measured, errors, spread):
+    for (row, x), value, _error, sd in zip(chosen, measured, errors, spread, strict=True):
         # The continuous expectation (infinitely many steps) is what HBAO converges to.
         # With Ns jittered steps a direction's highest sample falls short of the true
         # horizon point by a fraction of a step, R/Ns in size: the horizon is only ever
@@ -112,7 +114,7 @@ def test_attenuation_and_angle_bias_follow_the_paper_and_only_lighten(corner, ex
     measured, _, ao = corner_errors(corner, {**MODEL_SAMPLING, **extra})
     options = {"attenuation": extra.get("ao_hbao.attenuation", False),
                "angle_bias": np.radians(extra.get("ao_hbao.angle_bias_deg", 0.0))}
-    for (row, x), value in zip(chosen, measured):
+    for (row, x), value in zip(chosen, measured, strict=True):
         stepped = model(row, steps=steps, jitters=32, **options)
         noise = 4 * ao[row, COLUMNS].std() / np.sqrt(ao[row, COLUMNS].size) + 2e-3
         assert abs(value - stepped) <= noise, (x, value, stepped)
@@ -170,6 +172,6 @@ def test_presets_run_and_more_samples_do_not_increase_the_corner_error(corner):
     counts = [v["directions"] * v["steps"] * v["resolution"] ** 2 for v in resolved]
     assert counts == sorted(counts)
     # Row means carry ~1e-3 of noise; more directions and steps may tie but not lose.
-    for lower, higher in zip(names, names[1:]):
+    for lower, higher in itertools.pairwise(names):
         assert errors[higher] <= errors[lower] + 2e-3, errors
     assert errors[names[-1]] < 0.5 * errors[names[0]], errors

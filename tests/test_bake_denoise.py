@@ -6,6 +6,7 @@ References are raw bakes of the same scene at many samples (unbiased, so the
 denoiser's error against them is its noise plus the bias it adds).
 """
 
+import functools
 import json
 
 import numpy as np
@@ -16,7 +17,7 @@ from addon.core import bake_denoise
 from addon.core.bake import BakeError
 from addon.core.scene import build_mesh
 from tests.synthetic import planar_quad
-from tests.test_bake import ceiling, gilayers, grid_floor, scene_with
+from tests.test_bake import gilayers, grid_floor, scene_with
 
 
 def bar():
@@ -138,7 +139,7 @@ def test_a_seam_of_one_surface_shows_no_step(monkeypatch):
         a, b = seam_sides(result)
         return float(np.mean(b - a)) - true_step, result
 
-    errors, results = zip(*(seam_error(seed) for seed in (1, 2)))
+    errors, results = zip(*(seam_error(seed) for seed in (1, 2)), strict=True)
     assert results[0].report["denoise"]["seam_links"] > 1000
     # The noise of one denoised texel at the seam, from the two seeds' difference.
     a1, b1 = seam_sides(results[0])
@@ -229,8 +230,8 @@ def test_bad_denoise_settings_are_refused_in_one_line():
                             ({"denoise": "fast", "denoise_iterations": 0}, "iterations must be a whole number 1..6"),
                             ({"denoise": "fast", "denoise_iterations": 7}, "iterations must be a whole number 1..6"),
                             ({"denoise": "fast", "denoise_iterations": 2.5}, "iterations must be a whole number")):
-        for bake in (lambda: core_bake.bake_uv(scene, [mesh], (16, 16), 1, 1.0, **kwargs),
-                     lambda: core_bake.bake_vertices(scene, mesh, 1, 1.0, **kwargs)):
+        for bake in (functools.partial(core_bake.bake_uv, scene, [mesh], (16, 16), 1, 1.0, **kwargs),
+                     functools.partial(core_bake.bake_vertices, scene, mesh, 1, 1.0, **kwargs)):
             with pytest.raises(BakeError, match=message) as info:
                 bake()
             assert "\n" not in str(info.value)

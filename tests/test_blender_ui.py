@@ -32,7 +32,7 @@ def _scene(tmp_path, frames=(1, 3)):
     box = scenes.primitive("cube", "Box", size=1)
     box.location.z = 0.5
     camera = scenes.add_camera(scene, (3, -4, 3), (0, 0, 0.3))
-    for frame, x in zip(frames, (3, -3)):
+    for frame, x in zip(frames, (3, -3), strict=True):
         camera.location.x = x
         camera.rotation_euler = scenes._look_rotation(np.subtract((0, 0, 0.3), camera.location))
         camera.keyframe_insert("location", frame=frame)

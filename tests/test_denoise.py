@@ -25,7 +25,10 @@ def plane_surface(w, h, depth, normal=(0.0, 0.0, 1.0), footprint=0.01):
     return position, normal
 
 
-def run_fast(image, position, normal, footprint=denoise.Footprint(0.01), iterations=4, stops=denoise.LUMINANCE_STOPS):
+FOOTPRINT = denoise.Footprint(0.01)  # a plane's footprint when a test names none
+
+
+def run_fast(image, position, normal, footprint=FOOTPRINT, iterations=4, stops=denoise.LUMINANCE_STOPS):
     with gl.current():
         guides, release = denoise.upload_guides(position, normal)
         try:
@@ -46,6 +49,28 @@ def geometry_weight(pc, nc, fc, pq, nq, offset, stretch):
     return np.exp(-abs(d @ nc) / (SIGMA_PLANE * span)) * max(nc @ nq, 0.0) ** SIGMA_NORMAL
 
 
+def reference_variance(rgb, p, n, valid, fp, stretch_limit):
+    """The spatial variance estimate of luminance over 7x7 taps (geometry-weighted)."""
+    h, w = valid.shape
+    var = np.zeros((h, w))
+    lum = luminance(rgb)
+    for y in range(h):
+        for x in range(w):
+            if not valid[y, x]:
+                continue
+            sw, sl, sl2 = 1.0, lum[y, x], lum[y, x] ** 2
+            for dy in range(-3, 4):
+                for dx in range(-3, 4):
+                    qy, qx = y + dy, x + dx
+                    if (dx, dy) == (0, 0) or not (0 <= qy < h and 0 <= qx < w) or not valid[qy, qx]:
+                        continue
+                    wt = geometry_weight(p[y, x], n[y, x], fp[y, x], p[qy, qx], n[qy, qx], np.hypot(dx, dy),
+                                         stretch_limit)
+                    sw += wt; sl += wt * lum[qy, qx]; sl2 += wt * lum[qy, qx] ** 2
+            var[y, x] = max(sl2 / sw - (sl / sw) ** 2, 0.0)
+    return var
+
+
 def reference_fast(image, position, normal, footprint: denoise.Footprint, iterations, stops):
     """The filter in float64, loop by loop, as the shaders define it."""
     h, w, c = image.shape
@@ -53,23 +78,7 @@ def reference_fast(image, position, normal, footprint: denoise.Footprint, iterat
     p, n, valid = position[..., :3].astype(np.float64), normal[..., :3].astype(np.float64), position[..., 3] > 0.5
     fp = footprint.constant + footprint.per_depth * np.abs(p[..., 2])
     estimate = stops[0] == 0  # the first level estimates the variance from its own taps
-    var = np.zeros((h, w))
-    if not estimate:
-        lum = luminance(rgb)
-        for y in range(h):
-            for x in range(w):
-                if not valid[y, x]:
-                    continue
-                sw, sl, sl2 = 1.0, lum[y, x], lum[y, x] ** 2
-                for dy in range(-3, 4):
-                    for dx in range(-3, 4):
-                        qy, qx = y + dy, x + dx
-                        if (dx, dy) == (0, 0) or not (0 <= qy < h and 0 <= qx < w) or not valid[qy, qx]:
-                            continue
-                        wt = geometry_weight(p[y, x], n[y, x], fp[y, x], p[qy, qx], n[qy, qx], np.hypot(dx, dy),
-                                             footprint.stretch_limit)
-                        sw += wt; sl += wt * lum[qy, qx]; sl2 += wt * lum[qy, qx] ** 2
-                var[y, x] = max(sl2 / sw - (sl / sw) ** 2, 0.0)
+    var = np.zeros((h, w)) if estimate else reference_variance(rgb, p, n, valid, fp, footprint.stretch_limit)
     for level in range(iterations):
         step = 1 << level
         sigma_l = stops[min(level, len(stops) - 1)]

@@ -21,7 +21,7 @@ FLOAT_NOISE = 1e-4
 ENTRY = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "scripts", "gilayers.py")
 
 
-def box_on_floor(offset=np.zeros(3), unit=1.0, resolution=(96, 64)):
+def box_on_floor(offset=(0.0, 0.0, 0.0), unit=1.0, resolution=(96, 64)):
     """A box on a small floor seen from above at 40 degrees: silhouettes against the
     floor and against the background. Everything (camera too) moved by ``offset``
     and scaled by ``unit``."""

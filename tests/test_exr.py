@@ -130,7 +130,7 @@ def _commit(folder, names, monkeypatch, failing_calls):
     monkeypatch.setattr(os, "replace", replace)
     try:
         with exr.atomic_paths(*(folder / n for n in names)) as temporaries:
-            for tmp, name in zip(temporaries, names):
+            for tmp, name in zip(temporaries, names, strict=True):
                 tmp.write_text(f"new {name}")
     except OSError:
         return True, len(calls)

@@ -35,7 +35,7 @@ def test_objects_hidden_from_render_are_left_out_and_ray_visibility_is_kept():
     scenes.add_camera(scene, (0, -8, 0), (0, 0, 0))
     arrays = extract(scene)
     assert sorted(arrays.instance_names) == ["NotForCamera", "Shown"]
-    visibility = dict(zip(arrays.instance_names, arrays.instance_visibility))
+    visibility = dict(zip(arrays.instance_names, arrays.instance_visibility, strict=True))
     assert visibility["Shown"] == VISIBLE_ALL
     assert visibility["NotForCamera"] == VISIBLE_ALL & ~VISIBLE_CAMERA
 
@@ -67,14 +67,14 @@ def test_curves_text_and_metaballs_are_meshed():
     scenes.link(scene, "Blob", meta, location=(-2, 0, 0))
     scenes.add_camera(scene, (0, -10, 0), (0, 0, 0))
     arrays = extract(scene)
-    counts = dict(zip(arrays.instance_names, (arrays.meshes[i].triangle_count for i in arrays.instance_mesh)))
+    counts = dict(zip(arrays.instance_names, (arrays.meshes[i].triangle_count for i in arrays.instance_mesh), strict=True))
     assert set(counts) == {"Text", "Tube", "Blob"} and min(counts.values()) > 0
 
 
 def test_mirrored_objects_keep_a_negative_determinant():
     scene = scenes.negative_scale()
     arrays = extract(scene)
-    dets = dict(zip(arrays.instance_names, np.linalg.det(arrays.instance_to_camera[:, :3, :3])))
+    dets = dict(zip(arrays.instance_names, np.linalg.det(arrays.instance_to_camera[:, :3, :3]), strict=True))
     assert dets["MirroredSuzanne"] < 0 and dets["Squashed"] < 0 and dets["FlatMirrored"] < 0 and dets["Floor"] > 0
 
 

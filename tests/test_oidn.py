@@ -113,7 +113,7 @@ def test_works_inside_a_render(tmp_path):
     finally:
         bpy.app.handlers.render_pre.remove(render_pre)  # bpy 4.5 hangs at exit with a handler left
     assert len(results) == 3
-    for result, wanted in zip(results, expected):
+    for result, wanted in zip(results, expected, strict=True):
         np.testing.assert_array_equal(result, wanted)
     left = {name: [b[oidn.MARK] for b in getattr(bpy.data, name) if oidn.MARK in b] for name in before}
     assert left["scenes"] == ["scene"] and left["images"].count("Image") == 1 and len(left["node_groups"]) <= 1

@@ -307,7 +307,7 @@ def _place_rigid_bodies(scene, requests: list[_Request]) -> None:
         return
     depsgraphs = [scene.view_layers[r.view_layer].depsgraph for r in requests]  # exist, so frame_set evaluates them
     scene.frame_set(scene.frame_current, subframe=scene.frame_subframe)
-    for request, depsgraph in zip(requests, depsgraphs):
+    for request, depsgraph in zip(requests, depsgraphs, strict=True):
         arrays = request.result
         to_camera = arrays.camera.world_to_camera()
         count = Counter(arrays.instance_names)
@@ -487,9 +487,9 @@ def _shader_shading(node, depth: int) -> tuple:
             fac = node.inputs[0]
             f = 0.5 if fac.is_linked else float(fac.default_value)
             weights = [1.0 - f, f]
-        albedo = sum(w * np.array(p[0]) for w, p in zip(weights, parts))
-        emission = sum(w * np.array(p[1]) for w, p in zip(weights, parts))
-        glass = [p[2] for w, p in zip(weights, parts) if p[2] > 0 and w >= 0.5]
+        albedo = sum(w * np.array(p[0]) for w, p in zip(weights, parts, strict=True))
+        emission = sum(w * np.array(p[1]) for w, p in zip(weights, parts, strict=True))
+        glass = [p[2] for w, p in zip(weights, parts, strict=True) if p[2] > 0 and w >= 0.5]
         return tuple(albedo), tuple(emission), glass[0] if glass else 0.0
     return black, black, 0.0  # glossy, translucent, ...: no diffuse colour of their own
 

@@ -7,6 +7,7 @@ and its output is the tables alone.
 
 from __future__ import annotations
 
+import itertools
 import json
 import statistics
 from pathlib import Path
@@ -49,7 +50,7 @@ def time_at_mae(peer_rows, mae: float) -> tuple[float, bool] | None:
     last two rows is followed up to ``EXTRAPOLATION_LIMIT`` times its longest time;
     None beyond that or above its highest MAE."""
     points = sorted((r["frame_s"], r["mae"]) for r in peer_rows if r["mae"] > 0 and r["frame_s"] > 0)
-    for (t0, m0), (t1, m1) in zip(points, points[1:]):
+    for (t0, m0), (t1, m1) in itertools.pairwise(points):
         if min(m0, m1) <= mae <= max(m0, m1):
             if m1 == m0:
                 return t0, False
@@ -104,9 +105,9 @@ def summary_rows(rows) -> list[dict]:
     out = []
     for method, point in _order(rows):
         rs = [r for r in rows if r["method"] == method and r["point"] == point]
-        mean = lambda key: statistics.mean(r[key] for r in rs)  # noqa: E731
         out.append({"method": method, "point": point, "scenes": len(rs),
-                    **{k: mean(k) for k in ("mae", "bias", "rmse", "rmse_vs_truth", "p99", "share_over_0_1")},
+                    **{k: statistics.mean(r[k] for r in rs)
+                       for k in ("mae", "bias", "rmse", "rmse_vs_truth", "p99", "share_over_0_1")},
                     "frame_s": statistics.median(r["frame_s"] for r in rs),
                     "ao_s": statistics.median(r["ao_s"] for r in rs)})
     return out

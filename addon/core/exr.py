@@ -211,7 +211,7 @@ def write_multilayer(path: str | os.PathLike, channels: dict[str, np.ndarray], m
         raise OutputError("all channels of one EXR must have the same size")
     oiio = _openimageio_or_none()
     if oiio is None:
-        openexr.write(path, dict(zip(names, planes)), {f"gilayers:{k}": v for k, v in (metadata or {}).items()})
+        openexr.write(path, dict(zip(names, planes, strict=True)), {f"gilayers:{k}": v for k, v in (metadata or {}).items()})
         return
     pixels = np.ascontiguousarray(np.stack(planes, axis=-1))
     spec = oiio.ImageSpec(w, h, len(names), oiio.FLOAT)

@@ -9,6 +9,7 @@ row 0 at the top, written with ``preview.write_png``.
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Sequence
 
@@ -74,7 +75,7 @@ class Canvas:
         self._shape((min(ax, bx) - pad, min(ay, by) - pad, max(ax, bx) + pad, max(ay, by) + pad), distance, color)
 
     def polyline(self, points, color, width: float = 1.5) -> None:
-        for a, b in zip(points, points[1:]):
+        for a, b in itertools.pairwise(points):
             self.line(a, b, color, width)
 
     def rect(self, x0, y0, x1, y1, color) -> None:
@@ -223,7 +224,7 @@ def labelled_grid(rows: list[tuple[str, list[tuple[str, np.ndarray]]]], tile_wid
     if title:
         canvas.text(width / 2, 24, title, 17, align="center")
     y = title_h
-    for (label, tiles), h in zip(fitted, heights):
+    for (label, tiles), h in zip(fitted, heights, strict=True):
         canvas.text(8, y + caption_h + h / 2, label, 14)
         for c, (caption, tile) in enumerate(tiles):
             x = label_w + c * (tile_width + gap)

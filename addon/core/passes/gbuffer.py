@@ -137,7 +137,7 @@ class MeshUpload:
 
     def holds(self, mesh) -> bool:
         return all(_same(a, b) for a, b in zip(self.source, (mesh.vertex_positions, mesh.corner_vertices,
-                                                            mesh.corner_normals, mesh.triangles)))
+                                                            mesh.corner_normals, mesh.triangles), strict=True))
 
     def release(self) -> None:
         for obj in (self.positions, self.corner_vertices, self.corner_normals, self.triangles):
