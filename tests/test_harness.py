@@ -32,6 +32,7 @@ def env(tmp_path):
     clean = {k: v for k, v in os.environ.items()
              if k not in ("CI", "BLENDER") and not k.startswith("GILAYERS_")}
     clean["GILAYERS_SID_ROOT"] = str(blocker / "sid-root")
+    clean["GILAYERS_SKIP_LINT"] = "1"  # the tiers' outcomes here, whatever ruff thinks of the working tree
     return clean
 
 
@@ -78,6 +79,18 @@ def test_a_tier_where_no_test_runs_fails(env):
     assert status == 1, out
     assert f"bpy-{HERE} failed (no test ran: pytest exit 5" in last and last.endswith(" | exit 1"), out
     assert "real_blender not run (not selected" in last and "== real_blender" not in out, out
+
+
+def test_ruff_runs_before_the_tiers_and_its_findings_fail_the_run(env):
+    del env["GILAYERS_SKIP_LINT"]
+    status, last, out = run(["scripts/test", "--blender", HERE, *INNER], env)
+    assert out.index("== ruff: pyproject.toml's lint") < out.index(f"== bpy-{HERE}:"), out
+    assert last.startswith("== summary: ruff ") and f"bpy-{HERE} passed (1 passed)" in last, out
+    if last.startswith("== summary: ruff passed | "):
+        assert status == 0 and last.endswith(" | exit 0"), out
+    else:  # a working tree with findings: listed, named in one line, and the run fails
+        assert last.startswith("== summary: ruff failed (") and status == 1, out
+        assert len([line for line in out.splitlines() if line.startswith("scripts/test: error: ruff check failed")]) == 1
 
 
 def test_no_tier_that_can_run_is_one_line_naming_what_to_install(env, tmp_path):

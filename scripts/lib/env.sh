@@ -78,7 +78,8 @@ ensure_gl_libraries() {
   fi
 }
 
-# ensure_venv 5.3 -> sets VENV, creating it with requirements/bpy-5.3.txt if needed.
+# ensure_venv 5.3 -> sets VENV, creating it with requirements/bpy-5.3.txt if needed,
+# and installing the lint tools of requirements/lint.txt into it (ensure_lint_tools).
 # Returns 1 on failure; MISSING is then set where something must be installed first
 # (that Blender's Python, an EGL driver) and empty where a step failed.
 ensure_venv() {
@@ -95,7 +96,8 @@ ensure_venv() {
     return 1
   fi
   if [ -x "$VENV/bin/python" ] && [ -f "$stamp" ] && sha256sum --quiet -c "$stamp" 2>/dev/null; then
-    return 0
+    ensure_lint_tools
+    return
   fi
   echo "Setting up $VENV (Blender $version as a Python module, Python $py: $FOUND_PYTHON)..." >&2
   rm -rf "$VENV"
@@ -105,6 +107,36 @@ ensure_venv() {
     return 1
   fi
   (cd "$ROOT" && sha256sum "requirements/bpy-$version.txt") | sed "s#  requirements#  $ROOT/requirements#" > "$stamp"
+  ensure_lint_tools
+}
+
+# ensure_lint_tools -> requirements/lint.txt (ruff) installed into $VENV, once per
+# version of that file (its own stamp: a new ruff pin does not rebuild the venv).
+ensure_lint_tools() {
+  local stamp="$VENV/.lint-requirements.sha256"
+  if [ -f "$stamp" ] && sha256sum --quiet -c "$stamp" 2>/dev/null; then
+    return 0
+  fi
+  if ! "$VENV/bin/python" -m pip install -q --disable-pip-version-check --no-input -r "$ROOT/requirements/lint.txt" >&2; then
+    echo "pip install -r requirements/lint.txt failed in $VENV" >&2
+    return 1
+  fi
+  sha256sum "$ROOT/requirements/lint.txt" > "$stamp"
+}
+
+# run_lint -> ruff check of the repository (pyproject.toml's rules) with $VENV's ruff;
+# sets LINT to "passed", "failed (N findings, listed above)" or "failed (why)".
+run_lint() {
+  local output status found
+  output=$(cd "$ROOT" && "$VENV/bin/python" -m ruff check --output-format concise . 2>&1)
+  status=$?
+  [ -z "$output" ] || printf '%s\n' "$output"
+  found=$(printf '%s\n' "$output" | sed -n 's/^Found \([0-9]*\) errors\{0,1\}\..*/\1/p' | tail -1)
+  case "$status" in
+    0) LINT="passed" ;;
+    1) LINT="failed (${found:-its} findings, listed above)" ;;
+    *) LINT="failed (ruff exit $status)" ;;
+  esac
 }
 
 in_ci() {  # CI=true (or any value but empty, false, 0, no)
