@@ -71,28 +71,13 @@ def _scene_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--report", type=Path, help="JSON report (default: beside --out, .json)")
 
 
-def _bench_options(p: argparse.ArgumentParser) -> None:
-    """``gilayers bench`` options (what they do: ``addon/blender/bench.py``)."""
-    p.add_argument("--scenes", help="built-in scenes, comma-separated (default: the AO measurement scenes; '' for none)")
-    p.add_argument("--blend", type=Path, action="append", default=[], help="a .blend file to add (repeatable)")
-    p.add_argument("--methods", help="AO layers, comma-separated (default: every ao_* layer)")
-    p.add_argument("--resolution", type=_resolution, default=(1920, 1080), help="WIDTHxHEIGHT (default 1920x1080)")
-    p.add_argument("--repeat", type=int, default=5, help="timed runs per point; medians are reported (default 5)")
-    p.add_argument("--reference-samples", type=int, default=512,
-                   help="Cycles samples of each of the reference's two halves (default 512)")
-    p.add_argument("--peer-samples", default="1,4,16,64,256,1024", help="Cycles sample counts run as peers ('' for none)")
-    p.add_argument("--max-rays", type=int, default=256, help="most rays per pixel swept for ray-traced methods (default 256)")
-    p.add_argument("--no-oidn-peers", dest="oidn_peers", action="store_false",
-                   help="leave out Cycles + Open Image Denoise (Blender's Denoise node) at each peer sample count")
-    p.add_argument("--scaling", action="store_true", help="also measure time against pixels, samples and triangles")
-    p.add_argument("--scaling-triangles", default="10000,100000,1000000,4000000", help="triangle counts of the scaling run")
-    p.add_argument("--out-dir", type=Path, help="folder of bench.json, bench.md and the PNGs (default build/bench/WxH)")
-    p.add_argument("--fresh", action="store_true", help="re-measure GI Layers' rows even where cached")
-    p.add_argument("--publish", action="store_true", help="copy the results to docs/measurements/ and the README")
-    p.add_argument("--tables-from", type=Path, metavar="JSON", help="print a saved bench.json's tables instead of measuring")
+# Subcommands that are development tools, not the extension's: they live in the
+# repository's gilayers_dev package, which scripts/gilayers.py passes to main().
+DEVELOPMENT_COMMANDS = ("bench",)
 
 
-def parser() -> argparse.ArgumentParser:
+def parser(commands: dict | None = None) -> argparse.ArgumentParser:
+    """The command line; ``commands`` adds subcommands, ``{name: (help, add_options, run)}``."""
     p = _Parser(prog="gilayers", description="AO/GI layers of a Blender scene, and Cycles references.")
     sub = p.add_subparsers(dest="command", required=True)
     render = sub.add_parser("render", help="render GI Layers' layers into a multilayer EXR")
@@ -109,9 +94,8 @@ def parser() -> argparse.ArgumentParser:
     _scene_options(reference)
     reference.add_argument("--samples", type=int, required=True, help="Cycles samples per pixel")
     reference.add_argument("--ao-distance", type=float, help="AO distance (default: the world's)")
-    bench = sub.add_parser("bench", help="every AO method and Cycles' AO against a high-sample Cycles reference: "
-                                         "error and time, tables and plots")
-    _bench_options(bench)
+    for name, (help_text, add_options, _) in (commands or {}).items():
+        add_options(sub.add_parser(name, help=help_text))
     _bake_parser(sub)
     sub.add_parser("layers", help="list the layers GI Layers can make")
     sub.add_parser("settings", help="list every pass parameter, its default and its presets")
@@ -316,9 +300,16 @@ def cmd_reference(args) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, commands: dict | None = None) -> int:
+    """Run the command line ``argv``; ``commands`` adds subcommands (``parser``)."""
+    commands = commands or {}
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] in DEVELOPMENT_COMMANDS and argv[0] not in commands:
+        print(_error_line(f"'{argv[0]}' is a development tool, not part of the installed extension: "
+                          f"run scripts/gilayers {argv[0]} from a GI Layers repository checkout"), file=sys.stderr)
+        return EXIT_USER_ERROR
     try:
-        args = parser().parse_args(argv)
+        args = parser(commands).parse_args(argv)
     except SystemExit as exc:  # a refused argument (one line printed), or --help
         return exc.code if isinstance(exc.code, int) else 0
     try:
@@ -344,15 +335,8 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_render(args)
         if args.command == "bake":
             return cmd_bake(args)
-        if args.command == "bench":
-            if args.tables_from:
-                from .core.bench_report import tables_from
-
-                return tables_from(args.tables_from, args.publish)
-            gl.probe()
-            from .blender import bench
-
-            return bench.main(args)
+        if args.command in commands:
+            return commands[args.command][2](args)
         return cmd_reference(args)
     except GILayersError as exc:
         print(_error_line(str(exc)), file=sys.stderr)

@@ -4,7 +4,7 @@
         [--size 2048] [--samples 16] [--our-samples 8,16,32] [--denoised-samples 4,8,16] [--reference-samples 256] \
         [--scenes scan,lowpoly,occluders] [--out build/bench/bake.json]
 
-Per scene (``addon/blender/bake_scenes.py``): a Cycles AO bake at ``--reference-samples``
+Per scene (``gilayers_dev/bake_scenes.py``): a Cycles AO bake at ``--reference-samples``
 is the reference; GI Layers and Cycles each bake twice at ``--samples`` with different
 seeds. Inside the UV islands (texels all bakes bake, margin 0) the table gives each
 method's mean absolute error, bias (mean signed error) and 99th percentile of |error|
@@ -87,7 +87,8 @@ def main() -> int:
 
     import bpy
 
-    from addon.blender import bake, bake_scenes, oidn
+    from addon.blender import bake, oidn
+    from gilayers_dev import bake_scenes
     from addon.core import gl
 
     if not oidn.available():  # its probe is a render of its own: never inside a timing

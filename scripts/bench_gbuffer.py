@@ -24,7 +24,7 @@ import bpy  # noqa: E402
 from addon.blender import reference, scenes  # noqa: E402
 from addon.blender.extract import extract  # noqa: E402
 from addon.core import gl  # noqa: E402
-from addon.core.compare import gbuffer_agreement  # noqa: E402
+from gilayers_dev.compare import gbuffer_agreement  # noqa: E402
 from addon.core.render import render_layers  # noqa: E402
 
 

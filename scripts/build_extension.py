@@ -1,9 +1,10 @@
 """Build the installable GI Layers extension zip (run it through scripts/build-extension).
 
 The zip is what Blender's "Install from Disk" takes: ``blender_manifest.toml`` at the
-root, the ``addon/`` package's files beside it (no tests, caches or build outputs), and
-``wheels/`` with moderngl and glcontext for each platform and Python version listed in
-``requirements/extension-wheels.txt``. numpy is not bundled (Blender ships it), and
+root, the ``addon/`` package's files named by ``PACKAGE_ALLOWLIST`` beside it (its
+modules and shaders: no tests, caches, build outputs or development tools, which live
+in ``gilayers_dev/``), and ``wheels/`` with moderngl and glcontext for each platform
+and Python version listed in ``requirements/extension-wheels.txt``. numpy is not bundled (Blender ships it), and
 OpenImageIO neither: Blender's own copy is used, or ``addon/core/openexr.py`` where it
 is missing.
 
@@ -34,7 +35,17 @@ PINS = ROOT / "requirements" / "extension-wheels.txt"
 MANIFEST = ROOT / "blender_manifest.toml"
 PACKAGE = ROOT / "addon"
 WHEEL_CACHE = ROOT / "build" / "wheels"
-# Never in a zip: Python caches, dot-files, editor backups.
+# What of the package goes into the zip, and all the zip may hold of it: a file (None),
+# or a folder with the suffixes its files (at any depth) may have. Anything else in the
+# package is left out of the build, and a zip holding anything else is refused.
+PACKAGE_ALLOWLIST = {
+    "__init__.py": None,  # register / unregister
+    "cli.py": None,  # the gilayers command line
+    "blender": (".py",),  # the Blender side: extraction, operators, panels, render hook, API
+    "core": (".py",),  # the Blender-free core: camera, scene arrays, passes, ray tracing, EXR
+    "shaders": (".glsl", ".vert", ".frag"),  # GLSL, loaded at run time
+}
+# Never in a zip, even inside an allowed folder: Python caches, dot-files, editor backups.
 EXCLUDED_DIRS = {"__pycache__"}
 EXCLUDED_SUFFIXES = (".pyc", ".pyo", ".orig", ".rej", "~")
 
@@ -194,8 +205,23 @@ def blender_ext_tool() -> tuple[Path, Path]:
     return tool, tags
 
 
-def _ignored(directory: str, names: list[str]) -> set[str]:
-    return {n for n in names if n in EXCLUDED_DIRS or n.startswith(".") or n.endswith(EXCLUDED_SUFFIXES)}
+def allowed(name: str) -> bool:
+    """Whether ``name`` (a path inside the package, ``/``-separated) is one the zip may hold."""
+    parts = name.split("/")
+    if any(part in EXCLUDED_DIRS or part.startswith(".") for part in parts) or name.endswith(EXCLUDED_SUFFIXES):
+        return False
+    if parts[0] not in PACKAGE_ALLOWLIST:
+        return False
+    suffixes = PACKAGE_ALLOWLIST[parts[0]]
+    if suffixes is None:
+        return len(parts) == 1
+    return len(parts) > 1 and name.endswith(suffixes)
+
+
+def package_files(package: Path = PACKAGE) -> list[str]:
+    """The package's files that go into the zip (``/``-separated, relative to it)."""
+    names = (path.relative_to(package).as_posix() for path in package.rglob("*") if path.is_file())
+    return sorted(name for name in names if allowed(name))
 
 
 def _manifest_for(text: str, wheels: list[str], platforms: list[str]) -> str:
@@ -230,11 +256,12 @@ def _tool(tool: Path, *args: str) -> str:
 
 
 def check_zip(path: Path, wheels: list[str]) -> list[str]:
-    """What the zip holds, refusing anything that is not the package, its manifest or its wheels."""
+    """What the zip holds, refusing anything that is not the package's allowed files
+    (``PACKAGE_ALLOWLIST``), its manifest or its wheels."""
     with zipfile.ZipFile(path) as zf:
         names = zf.namelist()
-    bad = [n for n in names if any(part in EXCLUDED_DIRS or part.startswith(".") for part in n.split("/"))
-           or n.endswith(EXCLUDED_SUFFIXES) or n.startswith(("tests/", "build/", "scripts/"))]
+    bad = [n for n in names if n != "blender_manifest.toml" and not n.startswith("wheels/")
+           and not (allowed(n) or n.endswith("/") and PACKAGE_ALLOWLIST.get(n.split("/")[0]) is not None)]
     if bad:
         raise BuildError(f"{path.name} would hold files that do not belong in it: {', '.join(bad[:10])}")
     present = {n[len("wheels/"):] for n in names if n.startswith("wheels/")}
@@ -272,7 +299,9 @@ def build(out: Path, platforms: list[str] | None = None, offline: bool = False, 
     WHEEL_CACHE.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=WHEEL_CACHE.parent, prefix=".extension-stage-") as stage_dir:
         stage = Path(stage_dir) / "gi_layers"
-        shutil.copytree(PACKAGE, stage, ignore=_ignored)
+        for name in package_files():
+            (stage / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(PACKAGE / name, stage / name)
         (stage / "blender_manifest.toml").write_text(_manifest_for(MANIFEST.read_text(), wheels, platforms))
         (stage / "wheels").mkdir()
         for wheel in wheels:

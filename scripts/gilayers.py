@@ -8,7 +8,8 @@ if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
 from addon import cli  # noqa: E402
+from gilayers_dev.cli import COMMANDS  # noqa: E402  (bench: a development tool, from the repository only)
 
 if __name__ == "__main__":
     argv = sys.argv[sys.argv.index("--") + 1 :] if "--" in sys.argv else sys.argv[1:]
-    sys.exit(cli.main(argv))
+    sys.exit(cli.main(argv, COMMANDS))

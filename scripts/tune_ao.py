@@ -4,7 +4,7 @@ Why: a preset is a claim that its settings are the best error for their time. As
 XeGTAO tunes its settings by mean squared error against ray-traced ground truth, this
 searches each method's parameters (their ranges from ``addon/core/params.py``) at a
 modest resolution against the bench's cached high-sample Cycles references
-(``addon/blender/bench.py``), and records what it found.
+(``gilayers_dev/bench.py``), and records what it found.
 
 Score: the RMSE against the truth (``compare.ao_errors``' ``rmse_vs_truth``: the mean
 squared error against the reference minus the reference's own noise variance, which
@@ -57,16 +57,18 @@ if str(ROOT) not in sys.path:
 
 import bpy  # noqa: E402,F401  (the bench's scenes and Cycles need it)
 
-from addon.blender import bench, scenes  # noqa: E402
+from addon.blender import scenes  # noqa: E402
 from addon.blender.extract import extract  # noqa: E402
 import numpy as np  # noqa: E402
 
 from addon.core.camera import Camera  # noqa: E402
-from addon.core.compare import ao_errors  # noqa: E402
-from addon.core.figures import pareto_front  # noqa: E402
 from addon.core.passes import GRAPH  # noqa: E402
 from addon.core.render import render_layers  # noqa: E402
 from addon.core.scene import SceneArrays  # noqa: E402
+from gilayers_dev import bench  # noqa: E402
+from gilayers_dev.bench_report import machine_line  # noqa: E402
+from gilayers_dev.compare import ao_errors  # noqa: E402
+from gilayers_dev.figures import pareto_front  # noqa: E402
 sys.path.insert(0, str(ROOT / "tests"))
 from synthetic import quad, rotation_x, translation  # noqa: E402  (the tests' array scenes)
 
@@ -257,7 +259,7 @@ def main(argv=None) -> int:
     result = {"command": "scripts/tune_ao.py " + " ".join(argv if argv is not None else sys.argv[1:]),
               "resolution": list(resolution), "scenes": args.scenes.split(","),
               "reference_samples": args.reference_samples, "date": time.strftime("%Y-%m-%d"),
-              "machine": bench.machine_line({"machine": bench.machine(), "date": ""}).rstrip(", "),
+              "machine": machine_line({"machine": bench.machine(), "date": ""}).rstrip(", "),
               "tolerances": TOLERANCES, "methods": {}}
     for layer in args.methods.split(","):
         print(f"{layer} ...", file=sys.stderr, flush=True)

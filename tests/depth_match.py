@@ -3,7 +3,7 @@ check a render's layers are of the geometry Blender renders (bpy and real Blende
 
 import numpy as np
 
-from addon.core.compare import gbuffer_agreement, silhouettes
+from gilayers_dev.compare import gbuffer_agreement, silhouettes
 
 FLOAT32_UNIT = 2.0 ** -24  # float32's relative rounding unit
 # Both rasterize the same float32 triangles at pixel centres; the depths differ by the

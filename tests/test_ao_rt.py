@@ -19,7 +19,7 @@ import pytest
 
 from addon.blender import reference, scenes
 from addon.blender.extract import extract
-from addon.core.compare import dilate, silhouettes
+from gilayers_dev.compare import dilate, silhouettes
 from addon.core.errors import GILayersError
 from addon.core.render import render_layers
 from addon.core.scene import build_mesh

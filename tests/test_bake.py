@@ -304,7 +304,8 @@ CASES = {
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_uv_bake_matches_cycles(case):
-    from addon.blender import bake, bake_scenes
+    from addon.blender import bake
+    from gilayers_dev import bake_scenes
 
     builder_name, kwargs = CASES[case]
     builder = getattr(bake_scenes, builder_name)
@@ -336,7 +337,8 @@ def test_uv_bake_matches_cycles(case):
 
 
 def test_margins_fill_like_cycles():
-    from addon.blender import bake, bake_scenes
+    from addon.blender import bake
+    from gilayers_dev import bake_scenes
 
     for margin_type, tolerance in (("EXTEND", 0.03), ("ADJACENT_FACES", 0.05)):
         scene, name = bake_scenes.occluders()
@@ -350,7 +352,8 @@ def test_margins_fill_like_cycles():
 
 
 def test_a_world_offset_of_1e5_bakes_as_at_the_origin():
-    from addon.blender import bake, bake_scenes
+    from addon.blender import bake
+    from gilayers_dev import bake_scenes
 
     bake_scenes.occluders()
     near, _ = bake.bake_uv(["Cube"], (48, 48), 64, margin=2, seed=4)
@@ -362,7 +365,8 @@ def test_a_world_offset_of_1e5_bakes_as_at_the_origin():
 
 
 def test_blender_side_errors_are_clear():
-    from addon.blender import bake, bake_scenes
+    from addon.blender import bake
+    from gilayers_dev import bake_scenes
 
     bake_scenes.without_uv()
     with pytest.raises(BakeError, match="'Cube' has no UV map"):
@@ -379,7 +383,9 @@ def test_blender_side_errors_are_clear():
 def test_image_datablock_and_colour_attribute():
     import bpy
 
-    from addon.blender import bake, bake_scenes
+    from addon.blender import bake
+
+    from gilayers_dev import bake_scenes
 
     bake_scenes.occluders()
     result, image = bake.bake_uv(["Cube", "Ground"], (32, 32), 8, margin=1, image_name="AO atlas", allow_overlap=True)
@@ -405,7 +411,7 @@ def gilayers(*args):
 def test_cli_bakes_images_and_vertices(tmp_path):
     import bpy
 
-    from addon.blender import bake_scenes
+    from gilayers_dev import bake_scenes
     from addon.core import exr
 
     bake_scenes.occluders()
@@ -550,7 +556,8 @@ def test_a_smart_uv_layout_bakes_with_a_warning_and_matches_cycles():
     # 34 of 71,811 texels at 512^2). Those texels bake, each from the last face, as
     # Cycles' bake does, with a warning; the whole bake, and the shared texels alone,
     # agree with Cycles' within the noise.
-    from addon.blender import bake, bake_scenes
+    from addon.blender import bake
+    from gilayers_dev import bake_scenes
 
     size, samples = 512, 16
     scene, name = bake_scenes.smart_uv()
@@ -580,7 +587,8 @@ def test_a_smart_uv_layout_bakes_with_a_warning_and_matches_cycles():
 
 def test_stacked_uvs_are_refused_over_the_limit_and_baked_from_the_last_face_when_allowed():
     # Half a Suzanne unwrapped, mirrored onto the same UVs: every texel is shared.
-    from addon.blender import bake, bake_scenes
+    from addon.blender import bake
+    from gilayers_dev import bake_scenes
 
     scene, name = bake_scenes.smart_uv(levels=1, mirrored=True)
     with pytest.raises(BakeError) as refused:
@@ -601,7 +609,7 @@ def test_the_bake_operator_warns_of_shared_texels_and_refuses_stacked_uvs(capfd)
     import bpy
 
     import addon
-    from addon.blender import bake_scenes
+    from gilayers_dev import bake_scenes
 
     def bake_selected(name, size, allow_overlap=False):
         for ob in bpy.context.view_layer.objects:
@@ -632,7 +640,7 @@ def test_the_bake_operator_warns_of_shared_texels_and_refuses_stacked_uvs(capfd)
 def test_cli_bakes_shared_texels_with_a_warning_and_refuses_stacked_uvs(tmp_path):
     import bpy
 
-    from addon.blender import bake_scenes
+    from gilayers_dev import bake_scenes
 
     bake_scenes.smart_uv(levels=2)
     touching = tmp_path / "touching.blend"

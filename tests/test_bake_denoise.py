@@ -241,7 +241,7 @@ def test_the_cli_and_the_operator_denoise_bakes(tmp_path, monkeypatch):
     import bpy
 
     import addon
-    from addon.blender import bake_scenes
+    from gilayers_dev import bake_scenes
 
     bake_scenes.occluders()
     blend = tmp_path / "occluders.blend"

@@ -14,7 +14,7 @@ import sys
 import numpy as np
 
 from addon.core import exr
-from addon.core.figures import error_time_plot, labelled_grid, pareto_front
+from gilayers_dev.figures import error_time_plot, labelled_grid, pareto_front
 from addon.core.params import PRESET_NAMES
 from addon.core.passes import GRAPH
 
@@ -31,7 +31,7 @@ def test_the_pareto_front_keeps_exactly_the_points_nothing_beats():
 
 
 def test_equal_error_speed_up_interpolates_the_peers_curve():
-    from addon.core.bench_report import equal_error_rows, time_at_mae
+    from gilayers_dev.bench_report import equal_error_rows, time_at_mae
 
     peer = [{"mae": 0.1, "frame_s": 1.0}, {"mae": 0.05, "frame_s": 4.0}, {"mae": 0.025, "frame_s": 16.0}]
     assert time_at_mae(peer, 0.05) == (4.0, False)
@@ -104,7 +104,8 @@ def _repository_copy(tmp_path):
 
     root = tmp_path / "repo"
     repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    shutil.copytree(os.path.join(repo, "addon"), root / "addon", ignore=shutil.ignore_patterns("__pycache__"))
+    for package in ("addon", "gilayers_dev"):
+        shutil.copytree(os.path.join(repo, package), root / package, ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy(os.path.join(repo, "README.md"), root / "README.md")
     return root
 
@@ -119,7 +120,7 @@ def test_cycles_images_are_rendered_again_for_another_blender_or_a_changed_scene
     # until the Blender build or a scene builder changes, and not for an unrelated file.
     from types import SimpleNamespace
 
-    from addon.blender import bench
+    from gilayers_dev import bench
 
     renders = []
 
@@ -158,7 +159,7 @@ def test_cycles_images_are_rendered_again_for_another_blender_or_a_changed_scene
 
 
 def test_cache_keys_change_with_what_changes_their_numbers_and_nothing_else(tmp_path):
-    from addon.blender import bench
+    from gilayers_dev import bench
 
     root = _repository_copy(tmp_path)
     source = bench.Source("corner_room")
@@ -179,9 +180,9 @@ def test_cache_keys_change_with_what_changes_their_numbers_and_nothing_else(tmp_
     for rel, text, cycles_change in (
             ("README.md", "\nchanged\n", False),
             ("addon/shaders/rt_ao.frag", "\n// changed\n", False),
-            ("addon/core/compare.py", "\n# changed\n", False),
+            ("gilayers_dev/compare.py", "\n# changed\n", False),
             ("addon/blender/extract.py", "\n# changed\n", False),
-            ("addon/blender/bench.py", "\n\ndef tables_footnote():\n    return 1\n", False),
+            ("gilayers_dev/bench.py", "\n\ndef tables_footnote():\n    return 1\n", False),
             ("addon/blender/reference.py", "\n# changed\n", True),
             ("addon/blender/scenes.py", "\n# changed\n", True)):
         path = root / rel
@@ -193,7 +194,7 @@ def test_cache_keys_change_with_what_changes_their_numbers_and_nothing_else(tmp_
         path.write_text(before)
         assert keys() == base
     # What renders the references, in bench.py itself: its seeds change Cycles' images.
-    path = root / "addon" / "blender" / "bench.py"
+    path = root / "gilayers_dev" / "bench.py"
     text = path.read_text()
     path.write_text(text.replace("seed=100 + samples", "seed=200 + samples"))
     assert keys()[0] != cycles

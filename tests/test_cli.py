@@ -250,6 +250,15 @@ def test_no_gl_context_is_refused_before_the_scene_is_loaded(tmp_path, command):
     assert os.listdir(outputs) == []
 
 
+def test_the_installed_cli_refuses_the_development_bench_in_one_line(capsys):
+    # addon.cli alone is what the extension ships; scripts/gilayers.py adds gilayers_dev's bench.
+    assert cli.main(["bench", "--scenes", "corner_room"]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and len(err.splitlines()) == 1, err
+    assert err.startswith("gilayers: error: 'bench' is a development tool") and "scripts/gilayers bench" in err, err
+    assert "bench" not in cli.parser().format_help()
+
+
 def test_without_moderngl_the_message_says_what_installs_it(monkeypatch):
     monkeypatch.setattr(gl, "_context", None)  # the test process' context comes back afterwards
     monkeypatch.setitem(sys.modules, "moderngl", None)  # import moderngl raises ImportError

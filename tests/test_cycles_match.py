@@ -22,7 +22,7 @@ import pytest
 
 from addon.blender import reference, scenes
 from addon.blender.extract import extract
-from addon.core.compare import COVERED_BELOW, gbuffer_agreement, silhouettes
+from gilayers_dev.compare import COVERED_BELOW, gbuffer_agreement, silhouettes
 from addon.core.render import render_layers
 
 SCENES = {  # name -> resolution override (None: the scene's own)

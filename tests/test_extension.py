@@ -76,6 +76,11 @@ def test_the_zip_passes_blenders_validator_and_holds_only_the_package(built):
                if p.is_file() and "__pycache__" not in p.parts and p.suffix != ".pyc"}
     wheels = {n for n in names if n.startswith("wheels/")}
     assert names == package | wheels | {"blender_manifest.toml"}
+    assert names - wheels - {"blender_manifest.toml"} == set(build_extension.package_files())
+    # No development tool: nothing of gilayers_dev/, by path or by module name.
+    dev_modules = {p.name for p in (ROOT / "gilayers_dev").glob("*.py")} - {"__init__.py", "cli.py"}
+    assert dev_modules >= {"bench.py", "bench_report.py", "figures.py", "compare.py", "bake_scenes.py"}
+    assert not {n for n in names if n.rsplit("/", 1)[-1] in dev_modules or n.startswith("gilayers_dev")}, names
     assert {build_extension.wheel_fields(w[len("wheels/"):])["platform"] for w in wheels} == {this_platform()}
     assert sorted(build_extension.wheel_fields(w[len("wheels/"):])["python"] for w in wheels) == sorted(PYTHONS * 2)
     assert f'platforms = ["{this_platform()}"]' in manifest
@@ -109,6 +114,36 @@ def test_install_enable_disable_enable_leaves_nothing_behind(built, tmp_path):
         assert not any(a.endswith("gi_layers") for a in disabled["enabled_addons"])
         assert disabled["gl_module_context_is_none"]
         assert disabled["live_gl_contexts"] == []
+
+
+def test_the_zip_takes_only_the_allowlisted_parts_of_the_package():
+    assert build_extension.PACKAGE_ALLOWLIST == {
+        "__init__.py": None, "cli.py": None, "blender": (".py",), "core": (".py",),
+        "shaders": (".glsl", ".vert", ".frag")}
+    files = build_extension.package_files()
+    assert {"__init__.py", "cli.py", "core/render.py", "blender/extract.py", "shaders/fullscreen.vert"} <= set(files)
+    assert all(f in ("__init__.py", "cli.py") or f.split("/")[0] in ("blender", "core", "shaders") for f in files)
+    for name in ("blender/bench.py", "core/figures.py", "core/compare.py"):  # moved out to gilayers_dev/
+        assert name not in files
+    for name in ("gilayers_dev/bench.py", "tests/test_cli.py", "README.md", "core/notes.txt", "core/__pycache__/x.py",
+                 "shaders/preview.png", "cli.py/x.py", ".hidden.py", "blender/.x.py"):
+        assert not build_extension.allowed(name), name
+
+
+def test_a_zip_holding_anything_outside_the_allowlist_is_refused(tmp_path):
+    wheel = "moderngl-5.13.0-cp313-cp313-win_amd64.whl"
+    good = ["blender_manifest.toml", "__init__.py", "cli.py", "core/render.py", "shaders/x.frag", f"wheels/{wheel}"]
+    for extra in ([], ["gilayers_dev/bench.py"], ["tests/test_cli.py"], ["core/data.npz"], ["bench.py"],
+                  ["blender/__pycache__/extract.cpython-313.pyc"]):
+        path = tmp_path / "x.zip"
+        with zipfile.ZipFile(path, "w") as zf:
+            for name in good + extra:
+                zf.writestr(name, "")
+        if extra:
+            with pytest.raises(build_extension.BuildError, match="do not belong in it: " + extra[0]):
+                build_extension.check_zip(path, [wheel])
+        else:
+            assert build_extension.check_zip(path, [wheel]) == good
 
 
 def test_a_cached_wheel_whose_hash_differs_is_deleted_and_refused(tmp_path):

@@ -3,7 +3,7 @@ Cycles' own shadow fraction (Diffuse Direct with / without shadows)."""
 
 import numpy as np
 
-from addon.core.compare import dilate, silhouettes
+from gilayers_dev.compare import dilate, silhouettes
 from addon.core.render import render_layers
 from addon.core.scene import Light, Lights
 import ztest

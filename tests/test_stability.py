@@ -39,7 +39,7 @@ import numpy as np
 import pytest
 
 from addon.core.camera import Camera
-from addon.core.compare import COVERED_BELOW, silhouettes
+from gilayers_dev.compare import COVERED_BELOW, silhouettes
 from addon.core.graph import INPUTS
 from addon.core.passes import GRAPH
 from addon.core.render import render_layers

@@ -2,20 +2,24 @@
 the installed extension's UV bake and Cycles' own AO bake of the same object, for
 ``test_real_blender.py`` to compare texel by texel.
 
-The scene is the bake scenes' ``occluders`` (a cube among others on a ground plane);
-both bakes run at 64x64 with 64 samples and no margin, ours with this Blender's raster
-rules (``RASTER_RULES``, chosen by its version).
+The scene is the bake scenes' ``occluders`` (a cube among others on a ground plane),
+built by the repository's development package (``gilayers_dev.bake_scenes``, not in
+the zip); both bakes run at 64x64 with 64 samples and no margin, ours with this
+Blender's raster rules (``RASTER_RULES``, chosen by its version).
 """
 
 import importlib
 import sys
+from pathlib import Path
 
 import bpy
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the repository, for gilayers_dev
+from gilayers_dev import bake_scenes  # noqa: E402
+
 module, out = sys.argv[sys.argv.index("--") + 1:][:2]
 bake = importlib.import_module(f"{module}.blender.bake")
-bake_scenes = importlib.import_module(f"{module}.blender.bake_scenes")
 
 _, name = bake_scenes.occluders()
 result, image = bake.bake_uv([name], (64, 64), 64, margin=0, seed=1)

@@ -1,6 +1,6 @@
 """The bench's tables, plot and README block, from a run's JSON report (no bpy).
 
-Kept apart from ``addon/blender/bench.py`` (which measures, in Blender) so that
+Kept apart from ``gilayers_dev/bench.py`` (which measures, in Blender) so that
 ``gilayers bench --tables-from FILE`` re-renders a saved run without starting Blender,
 and its output is the tables alone.
 """
@@ -14,10 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import GILayersError
+from addon.core.errors import GILayersError
+
+from . import ROOT
 from .figures import error_time_plot, pareto_front
 
-ROOT = Path(__file__).resolve().parents[2]
 README_BEGIN, README_END = "<!-- bench:begin -->", "<!-- bench:end -->"
 
 

@@ -47,19 +47,20 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core import exr, gl
-from ..core.compare import COVERED_BELOW, ao_errors, silhouettes, split_noise_mae
-from ..core.errors import GILayersError
-from ..core.bench_report import PEERS, machine_line, markdown, plot, publish  # machine_line: for scripts/tune_ao.py
-from ..core.figures import error_colors, labelled_grid
-from ..core.params import PRESET_NAMES
-from ..core.passes import GRAPH
-from ..core.preview import write_png
-from ..core.render import render_layers
-from . import oidn, reference, scenes
-from .extract import extract
+from addon.blender import oidn, reference, scenes
+from addon.blender.extract import extract
+from addon.core import exr, gl
+from addon.core.errors import GILayersError
+from addon.core.params import PRESET_NAMES
+from addon.core.passes import GRAPH
+from addon.core.preview import write_png
+from addon.core.render import render_layers
 
-ROOT = Path(__file__).resolve().parents[2]
+from . import ROOT
+from .bench_report import PEERS, markdown, plot, publish
+from .compare import COVERED_BELOW, ao_errors, silhouettes, split_noise_mae
+from .figures import error_colors, labelled_grid
+
 REFERENCE_DIR = ROOT / "build" / "reference"
 CACHE_DIR = ROOT / "build" / "bench" / "cache"
 DEFAULT_PEERS = (1, 4, 16, 64, 256, 1024)
@@ -155,8 +156,10 @@ def sources(names: list[str], blends: list[Path]) -> list[Source]:
 # digests: see ``cycles_key`` and ``rows_key`` for why these.
 SCENE_FILES = ("addon/blender/scenes.py",)  # the scene builders
 REFERENCE_FILES = ("addon/blender/reference.py", "addon/core/exr.py")  # Cycles' settings, the stored format
-REFERENCE_CODE = ("addon/blender/bench.py", ("Source", "cached_reference", "cached_peer"))  # renders, stores them
-PIPELINE_FILES = ("addon/core", "addon/shaders", "addon/blender/extract.py", "addon/blender/bench.py")
+REFERENCE_CODE = ("gilayers_dev/bench.py", ("Source", "cached_reference", "cached_peer"))  # renders, stores them
+# Our images (the core, shaders, extraction) and how their errors are measured.
+PIPELINE_FILES = ("addon/core", "addon/shaders", "addon/blender/extract.py", "gilayers_dev/bench.py",
+                  "gilayers_dev/compare.py")
 
 
 def _digest(*parts) -> str:
@@ -233,9 +236,9 @@ def rows_key(source: Source, reference_samples: int, repeat: int, renderer: str,
     """Key of the measured rows of ``source`` (``build/bench/cache/<scene>/<layer>_<point>_*``).
     Their errors are against the reference, so its key (``cycles_key``: Blender, scene,
     Cycles settings) and sample count; their images come from every file of our
-    pipeline (``PIPELINE_FILES``: core and shaders, the extraction, this bench); their
-    times from the GL renderer (vendor, renderer, version) and ``repeat`` (the median
-    of how many runs). Anything else (the README, the docs, another scene) reuses them."""
+    pipeline (``PIPELINE_FILES``: core and shaders, the extraction, this bench, the error
+    measures of ``compare``); their times from the GL renderer (vendor, renderer,
+    version) and ``repeat`` (the median of how many runs). Anything else (the README, the docs, another scene) reuses them."""
     return _digest("rows", cycles_key(source, root, blender), reference_samples, repeat, renderer,
                    files_digest(PIPELINE_FILES, root))
 
