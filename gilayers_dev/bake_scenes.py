@@ -130,6 +130,18 @@ def smart_uv(levels: int = 3, mirrored: bool = False):
     return scene, "Suzanne"
 
 
+def dense_beside_wall(levels: int = 2):
+    """A small dense model beside large occluders: Suzanne subdivided ``levels`` times
+    (15,744 triangles at 2), unwrapped with Smart UV Project, standing on the floor of a
+    20 m room between a 6 m wall and a crate, AO distance 0.5: a model of a few thousand
+    triangles per square metre inside a box sized by its occluders."""
+    scene, name = smart_uv(levels)
+    bpy.data.objects["Ground"].scale = (5.0, 5.0, 1.0)  # the 4 m ground becomes a 20 m floor
+    scenes.primitive("cube", "Wall", size=1.0, location=(0.0, 1.2, 3.0)).scale = (6.0, 0.3, 6.0)
+    scenes.primitive("cube", "Crate", size=0.8, location=(1.1, 0.2, 0.4))
+    return scene, name
+
+
 def without_uv():
     scene, name = occluders()
     mesh = bpy.data.objects[name].data
@@ -148,4 +160,4 @@ def overlapping_uv():
     return scene, name
 
 
-SCENES = {"scan": scan, "lowpoly": lowpoly, "occluders": occluders}
+SCENES = {"scan": scan, "lowpoly": lowpoly, "occluders": occluders, "dense_beside_wall": dense_beside_wall}

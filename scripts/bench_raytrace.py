@@ -101,6 +101,26 @@ def scene(triangles: int, seed: int = 0) -> np.ndarray:
     return ((world - eye) @ camera).astype(np.float32)  # row vectors: (R^T v^T)^T = v R
 
 
+def stadium(triangles: int) -> np.ndarray:
+    """A dense model in a big room ("a teapot in a stadium"): a bumpy sphere of radius 1
+    with about ``triangles`` triangles standing on the floor of a 400 x 100 x 400 room
+    of 12 triangles, seen from 5 units away (view space, looking down -Z)."""
+    subdivisions = max(1, int(round(np.log(max(triangles, 8) / 8) / np.log(4))))
+    model = sphere(subdivisions)
+    bumps = 1.0 + 0.12 * np.sin(7 * model[..., :1]) * np.sin(5 * model[..., 1:2]) * np.sin(6 * model[..., 2:])
+    model = model * bumps + [0.0, 1.0, 0.0]
+    lo, hi = np.array([-200.0, 0.0, -200.0]), np.array([200.0, 100.0, 200.0])
+    corner = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    room = np.array([[corner[a], corner[b], corner[c]] for q in quads for a, b, c in ((q[0], q[1], q[2]), (q[0], q[2], q[3]))])
+    world = np.concatenate([model, room])
+    eye = np.array([0.0, 1.5, 5.0])
+    return (world - eye).astype(np.float32)
+
+
+SCENES = {"terrain": scene, "stadium": stadium}
+
+
 def primary_rays():
     """Pixel-centre camera rays, 50 mm lens on a 36 mm sensor."""
     half_w = 18.0 / 50.0
@@ -177,11 +197,11 @@ def gpu_trace(textures, mode, origins, directions, tmin, tmax, any_hit):
     return hits, time.perf_counter() - start, time.process_time() - cpu, stats
 
 
-def run_size(target, densities, modes, repeat, with_embree, embree_threads):
+def run_size(target, densities, modes, repeat, with_embree, embree_threads, scene_name="terrain"):
     rows = []
-    vertices = scene(target)
+    vertices = SCENES[scene_name](target)
     tris = Triangles(vertices, np.zeros_like(vertices), np.zeros(vertices.shape[0], np.float32))
-    print(f"\n== {tris.count:,} triangles ==", flush=True)
+    print(f"\n== {scene_name}: {tris.count:,} triangles ==", flush=True)
     origins, directions = primary_rays()
     embree = None
     ao = None  # AO rays: made once per scene, from the first grid's primary hits
@@ -208,7 +228,7 @@ def run_size(target, densities, modes, repeat, with_embree, embree_threads):
         print(f"grid lambda={density:g}: {stats['cells']} cells, {stats['references_per_triangle']} refs/tri, "
               f"build {build_s:.2f} s ({build_s / tris.count * 1e9:.0f} ns/tri), {stats['gpu_bytes'] / 2**20:.0f} MB",
               flush=True)
-        row = {"triangles": tris.count, "density": density, "grid": stats, "build_s": build_s,
+        row = {"scene": scene_name, "triangles": tris.count, "density": density, "grid": stats, "build_s": build_s,
                "build_ns_per_triangle": build_s / tris.count * 1e9, "modes": {}}
         primary_hits = None
         for mode in modes:
@@ -272,9 +292,9 @@ def markdown(rows) -> str:
     """One row per scene, λ and mode. Rays per second of wall time, and in brackets per
     second of this process' CPU time (all threads): on a shared machine the second is
     the steadier number."""
-    lines = ["| triangles | λ | cells | refs/tri | empty | build s | ns/tri | GPU MB | mode | primary Mrays/s | "
+    lines = ["| scene | triangles | λ | cells | refs/tri | empty | build s | ns/tri | GPU MB | mode | primary Mrays/s | "
              "AO Mrays/s | rounds (primary / AO) | Embree build s | Embree primary | Embree AO | agree hit / tri / AO |",
-             "|---:|---:|---|---:|---:|---:|---:|---:|---|---:|---:|---|---:|---:|---:|---|"]
+             "|---|---:|---:|---|---:|---:|---:|---:|---:|---|---:|---:|---|---:|---:|---:|---|"]
 
     def rate(wall, cpu):
         return f"{wall / 1e6:.3f} ({cpu / 1e6:.3f})"
@@ -287,8 +307,8 @@ def markdown(rows) -> str:
             p, ao = result["primary"], result["ao"]
             rounds = f"{p['iterations']} / {ao['iterations']}" if "iterations" in p else "–"
             lines.append(
-                f"| {row['triangles']:,} | {row['density']:g} | {'x'.join(map(str, g['cells']))} | "
-                f"{g['references_per_triangle']:.2f} | {g['empty_cell_share']:.0%} | {row['build_s']:.2f} | "
+                f"| {row.get('scene', 'terrain')} | {row['triangles']:,} | {row['density']:g} | {'x'.join(map(str, g['cells']))} | "
+                f"{g['references_per_triangle']:.2f} | {g.get('empty_leaf_share', g.get('empty_cell_share', 0)):.0%} | {row['build_s']:.2f} | "
                 f"{row['build_ns_per_triangle']:.0f} | {g['gpu_bytes'] / 2**20:.0f} | {mode} | "
                 f"{rate(p['rays_per_s'], p['rays_per_cpu_s'])} | {rate(ao['rays_per_s'], ao['rays_per_cpu_s'])} | {rounds} | "
                 + (f"{e['build_s']:.2f} | {rate(e['primary_rays_per_s'], e['primary_rays_per_cpu_s'])} | "
@@ -301,6 +321,7 @@ def markdown(rows) -> str:
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--sizes", default="100000,1000000", help="triangle counts, comma-separated")
+    parser.add_argument("--scenes", default="terrain", help=f"comma-separated, of: {', '.join(SCENES)}")
     parser.add_argument("--densities", default="2", help="grid cells per triangle (lambda), comma-separated")
     parser.add_argument("--modes", default="single,staged")
     parser.add_argument("--repeat", type=int, default=1, help="timed runs per measurement (median)")
@@ -316,9 +337,13 @@ def main(argv=None):
 def run(args, modes):
     print(json.dumps(gl.renderer_info()), flush=True)
     rows = []
-    for size in (int(s) for s in args.sizes.split(",")):
-        rows += run_size(size, [float(d) for d in args.densities.split(",")], modes, args.repeat,
-                         not args.no_embree, args.embree_threads)
+    for name in args.scenes.split(","):
+        if name not in SCENES:
+            raise SystemExit(f"bench_raytrace: unknown scene {name!r} (known: {', '.join(SCENES)})")
+    for name in args.scenes.split(","):
+        for size in (int(s) for s in args.sizes.split(",")):
+            rows += run_size(size, [float(d) for d in args.densities.split(",")], modes, args.repeat,
+                             not args.no_embree, args.embree_threads, name)
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     table = markdown(rows)
     renderer = gl.renderer_info()

@@ -271,10 +271,11 @@ def test_triangles_much_larger_than_a_cell():
                     [[1.1, -30, -30], [1.1, 30, -30], [1.1, 0, 30]]], np.float32)
     tris = soup(np.concatenate([small, big]))
     g = build(tris, 2.0)
-    assert (g.cell_count > 0).sum() > 0
-    # the big ones are referenced by many cells, and only where they pass
-    refs = np.bincount(g.references, minlength=tris.count)
-    assert refs[-3:].min() > 20 and refs[-3:].max() < np.prod(g.dims)
+    assert g.occupied.sum() > 0
+    # the big ones are listed whole by many top cells, and only where they pass
+    listed = np.concatenate([g.references[f:f + c] for f, c in zip(g.large_first.ravel(), g.large_count.ravel(), strict=True)])
+    refs = np.bincount(listed, minlength=tris.count)
+    assert refs[-3:].min() >= 5 and refs[-3:].max() < np.prod(g.dims) and refs[:-3].max() == 0
     tex = GridTextures.upload(g)
     o, d = random_rays(rng, 4000, box=1.0)
     hits = trace_both(tex, o, d)
@@ -283,15 +284,23 @@ def test_triangles_much_larger_than_a_cell():
 
 
 def test_teapot_in_a_stadium():
-    # A dense cluster of tiny triangles in one spot and a huge ground: the grid's
-    # resolution is set by the stadium, so the teapot lands in very few cells.
+    # A dense cluster of tiny triangles in one spot and a huge ground: the top grid's
+    # resolution is set by the stadium, so the teapot lands in one top cell, and that
+    # cell's leaf grid, fitted to the teapot, gives it cells of its own size (a single
+    # uniform grid over the stadium put 500 or more of its triangles in one cell).
     rng = np.random.default_rng(9)
     teapot = (rng.uniform(-0.01, 0.01, (1500, 1, 3)) + rng.normal(0, 0.003, (1500, 3, 3)) + [0, 0.02, 0])
     ground = np.array([[[-1000, 0, -1000], [1000, 0, -1000], [1000, 0, 1000]],
                        [[-1000, 0, -1000], [1000, 0, 1000], [-1000, 0, 1000]]])
     tris = soup(np.concatenate([teapot, ground]))
     g = build(tris, 2.0)
-    assert g.statistics()["largest_cell"] >= 500  # it really is one crowded cell
+    _, _, owner = g.leaf_boxes()
+    leaf_of_ref = np.repeat(np.arange(g.ref_count.size), g.ref_count)
+    in_leaves = g.references[:leaf_of_ref.size]
+    assert np.unique(owner[leaf_of_ref[in_leaves < 1500]]).size <= 8  # one crowded top cell, or a few
+    # Its leaf grid fits the teapot, not the top cell the ground stretches across: no
+    # leaf holds half of it (a leaf grid over the whole top cell put it all in one).
+    assert g.statistics()["largest_leaf"] < 750
     tex = GridTextures.upload(g)
     # Rays at the teapot from all around, and rays at the ground far away.
     n = 2000
@@ -305,6 +314,42 @@ def test_teapot_in_a_stadium():
     expected = brute_force(tris.vertices, o, d)
     assert_matches(hits, expected, min_robust=0.8, label="stadium")
     assert hits.hit[n:].all()  # the ground is everywhere under the far rays
+    release(tex)
+
+
+def geodesic_sphere(radius, subdivisions, centre):
+    """A closed sphere of 8 * 4**subdivisions near-equal triangles: an octahedron's faces
+    split in four, again and again, pushed onto the sphere."""
+    e = np.eye(3)
+    tris = np.array([[sx * e[0], sy * e[1], sz * e[2]][:: 1 if sx * sy * sz > 0 else -1]
+                     for sx in (1, -1) for sy in (1, -1) for sz in (1, -1)])
+    for _ in range(subdivisions):
+        a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
+        ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
+        tris = np.concatenate([np.stack(t, 1) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
+    return tris / np.linalg.norm(tris, axis=-1, keepdims=True) * radius + centre
+
+
+def test_a_small_dense_surface_on_a_huge_floor_gets_cells_of_its_own_size():
+    # A 2,048-triangle sphere of radius 0.01 standing on a floor 2000 units wide: one
+    # grid over the floor's box gives the sphere a cell or two; the leaf grid fitted to
+    # the sphere gives each leaf a few dozen triangles at most.
+    model = geodesic_sphere(0.01, 4, [0, 0.01, 0])
+    floor = np.array([[[-1000, 0, -1000], [1000, 0, 1000], [1000, 0, -1000]],
+                      [[-1000, 0, -1000], [-1000, 0, 1000], [1000, 0, 1000]]])
+    tris = soup(np.concatenate([model, floor]))
+    g = build(tris)
+    assert g.statistics()["largest_leaf"] <= 24
+    tex = GridTextures.upload(g)
+    rng = np.random.default_rng(41)
+    target = unit(rng.normal(size=(3000, 3))) * 0.0097 + [0, 0.01, 0]  # inside the faceted sphere: all hit it
+    away = rng.normal(size=(3000, 3))
+    away[:, 1] = np.abs(away[:, 1]) + 0.3  # from above the floor
+    o = target + unit(away) * rng.uniform(0.015, 0.5, (3000, 1))
+    o, d = o.astype(np.float32), unit(target - o).astype(np.float32)
+    hits = trace_both(tex, o, d)
+    assert_matches(hits, brute_force(tris.vertices, o, d), min_robust=0.8, label="sphere on a floor")
+    assert (hits.triangle < model.shape[0]).all()
     release(tex)
 
 
@@ -501,33 +546,58 @@ def test_grid_references_are_exactly_the_overlapping_cells():
     # reference must be a cell the triangle at least touches within a hair: the exact
     # test really removed the bounding-box cells the triangle does not cross.
     rng = np.random.default_rng(29)
-    tris = random_soup(rng, 60, size=0.4)
+    # Small triangles (in leaf grids) and three spanning the whole soup (listed per top cell).
+    big = np.array([[[-3, -0.2, -3], [3, 0.1, -3], [0, -0.1, 3]], [[-3, -3, 0.3], [3, -3, 0.2], [0, 3, 0.4]],
+                    [[0.5, -3, -3], [0.6, 3, -3], [0.4, 0, 3]]])
+    tris = soup(np.concatenate([random_soup(rng, 60, size=0.15).vertices, big]))
     g = build(tris, 6.0)
-    nx, ny, nz = g.dims
+    leaf_lo, leaf_size, owner = g.leaf_boxes()
+    nx, ny, _ = g.dims
+    top_xyz = np.stack([owner % nx, (owner // nx) % ny, owner // (nx * ny)], axis=1)
+    top_lo = g.lo + top_xyz * g.cell_size
     referenced = set()
-    first, count = g.cell_first.reshape(-1), g.cell_count.reshape(-1)
-    for cell in np.flatnonzero(count):
-        for r in g.references[first[cell]:first[cell] + count[cell]]:
-            referenced.add((int(r), int(cell)))
+    for leaf in np.flatnonzero(g.ref_count):
+        for r in g.references[g.ref_first[leaf]:g.ref_first[leaf] + g.ref_count[leaf]]:
+            referenced.add((int(r), int(leaf)))
+    large = set()  # (triangle, top cell): listed for the whole top cell
+    first, count = g.large_first.reshape(-1), g.large_count.reshape(-1)
+    for top in np.flatnonzero(count):
+        large.update((int(r), int(top)) for r in g.references[first[top]:first[top] + count[top]])
+    assert large and referenced  # both kinds occur in this scene
     truth, near = set(), set()
+    for leaf in range(g.ref_count.size):
+        # The part of space the leaf answers for: its box within its top cell.
+        lo = np.maximum(leaf_lo[leaf], top_lo[leaf])
+        hi = np.minimum(leaf_lo[leaf] + leaf_size[leaf], top_lo[leaf] + g.cell_size)
+        hair = 1e-3 * leaf_size[leaf]
+        for t in range(tris.count):
+            v = tris.vertices[t].astype(np.float64)
+            if (v.max(0) < lo - leaf_size[leaf]).any() or (v.min(0) > hi + leaf_size[leaf]).any():
+                continue
+            if ((t, int(owner[leaf])) not in large and np.all(hi - lo > 2 * hair)
+                    and len(clip_polygon_to_box(list(v), lo + hair, hi - hair))):
+                truth.add((t, leaf))
+            if len(clip_polygon_to_box(list(v), leaf_lo[leaf] - hair, leaf_lo[leaf] + leaf_size[leaf] + hair)):
+                near.add((t, leaf))
+    assert truth - referenced == set(), f"{len(truth - referenced)} crossed leaves miss their triangle"
+    assert referenced - near == set(), f"{len(referenced - near)} references to leaves the triangle does not touch"
+    # A triangle listed as large in one top cell is listed in every top cell it crosses,
+    # and only in cells it touches.
+    listed = {t for t, _ in large}
     hair = 1e-3 * g.cell_size
-    for t in range(tris.count):
-        v = tris.vertices[t].astype(np.float64)
-        c0 = np.clip(np.floor((v.min(0) - g.lo) / g.cell_size) - 1, 0, np.array(g.dims) - 1).astype(int)
-        c1 = np.clip(np.floor((v.max(0) - g.lo) / g.cell_size) + 1, 0, np.array(g.dims) - 1).astype(int)
-        for z in range(c0[2], c1[2] + 1):
-            for y in range(c0[1], c1[1] + 1):
-                for x in range(c0[0], c1[0] + 1):
-                    lo = g.lo + np.array([x, y, z]) * g.cell_size
-                    cell = x + nx * (y + ny * z)
-                    if len(clip_polygon_to_box(list(v), lo + hair, lo + g.cell_size - hair)):
-                        truth.add((t, cell))
-                    if len(clip_polygon_to_box(list(v), lo - hair, lo + g.cell_size + hair)):
-                        near.add((t, cell))
-    assert truth - referenced == set(), f"{len(truth - referenced)} crossed cells miss their triangle"
-    assert referenced - near == set(), f"{len(referenced - near)} references to cells the triangle does not touch"
+    for top in range(int(np.prod(g.dims))):
+        xyz = np.array([top % nx, (top // nx) % ny, top // (nx * ny)])
+        lo = g.lo + xyz * g.cell_size
+        for t in listed:
+            v = list(tris.vertices[t].astype(np.float64))
+            if len(clip_polygon_to_box(v, lo + hair, lo + g.cell_size - hair)):
+                assert (t, top) in large, f"large triangle {t} missing from top cell {top}"
+            if (t, top) in large:
+                assert len(clip_polygon_to_box(v, lo - hair, lo + g.cell_size + hair))
+    leaf_grids = g.leaf_dims[..., 0] > 0
+    assert set(owner.tolist()) == set(np.flatnonzero(leaf_grids.reshape(-1)).tolist())
     assert g.candidate_pairs > 1.3 * len(referenced)  # bounding boxes alone would keep many more
-    assert nz > 1 and ny > 1 and nx > 1
+    assert min(g.dims) > 1 and g.leaf_dims.max() > 1
 
 
 @pytest.mark.parametrize("limit", [1000, 70_000, 2**32 + 5])
@@ -561,7 +631,8 @@ def terrain(n, rng):
 
 def test_the_build_is_linear_in_references_per_triangle():
     # The grid's cost is its references: bounded per triangle at every scale, and the
-    # cell count follows density * triangles.
+    # leaf count at most about density * triangles (leaves are also kept no smaller than
+    # the triangles, which on a terrain leaves fewer).
     rng = np.random.default_rng(31)
     ratios = []
     for n in (30, 100, 220):
@@ -569,8 +640,8 @@ def test_the_build_is_linear_in_references_per_triangle():
         for density in (1.0, 4.0):
             g = build(tris, density)
             stats = g.statistics()
-            cells = np.prod(g.dims)
-            assert 0.2 * density * tris.count < cells < 5 * density * tris.count
+            leaves = g.ref_count.size
+            assert 0.05 * density * tris.count < leaves < 5 * density * tris.count
             ratios.append(stats["references_per_triangle"])
             assert stats["references_per_triangle"] < 12
     assert max(ratios) / min(ratios) < 4
@@ -603,4 +674,6 @@ def test_module_constants_agree_with_the_shader():
     text = (gl.SHADER_DIR / "raytrace" / "grid.glsl").read_text()
     assert f"#define GRID_REF_ROW_BITS {gpu.REF_ROW_BITS}" in text
     assert f"#define GRID_TRI_ROW_BITS {gpu.TRI_ROW_BITS}" in text
+    assert f"#define GRID_LEAF_ROW_BITS {gpu.LEAF_ROW_BITS}" in text
     assert grid_module.MAX_CELLS_PER_AXIS <= 1024  # stages.glsl packs a cell in 3 x 10 bits
+    assert grid_module.MAX_LEAF_CELLS_PER_AXIS < 1024  # grid.glsl packs a leaf grid's size in 3 x 10 bits

@@ -16,7 +16,7 @@ void main() {
     r.best_uv = vec2(0.0);
     r.best_tri = 0xFFFFFFFFu;
     if (grid_enter(o.xyz, d.xyz, o.w, d.w, r.g)) {
-        r.state = texelFetch(u_grid_cells, r.g.cell, 0).g > 0u ? uint(RAY_WAIT) : uint(RAY_ACTIVE);
+        r.state = top_cell_occupied(r.g.cell) ? uint(RAY_WAIT) : uint(RAY_ACTIVE);
     } else {
         r.g.cell = ivec3(0); r.g.t_next = vec3(0.0); r.g.t_end = 0.0;
         r.state = uint(RAY_DEAD);

@@ -1,8 +1,9 @@
 #version 410 core
-// Staged traversal, the intersector: a waiting ray tests every triangle of its current
-// cell (grid_intersect_cell: Woop, Benthin & Wald 2013, watertight). A hit inside the
-// cell ends the ray (inactive); otherwise it becomes active again, carrying any hit
-// found beyond the cell's exit, and the traverser moves it on.
+// Staged traversal, the intersector: a waiting ray walks its current top cell's leaf
+// grid and tests every triangle of each leaf it crosses (grid_intersect_cell; Woop,
+// Benthin & Wald 2013, watertight). A hit inside the cell ends the ray (inactive);
+// otherwise it becomes active again, carrying any hit found beyond the cell's exit,
+// and the traverser moves it on.
 
 #include "raytrace/grid.glsl"
 #include "raytrace/stages.glsl"
@@ -15,7 +16,7 @@ void main() {
     if (r.state == uint(RAY_WAIT)) {
         vec4 o = texelFetch(u_ray_origin, texel, 0);
         vec3 d = texelFetch(u_ray_direction, texel, 0).xyz;
-        bool done = grid_intersect_cell(o.xyz, ray_shear(d), o.w, u_any_hit, r.g, r.best_t, r.best_tri, r.best_uv);
+        bool done = grid_intersect_cell(o.xyz, d, ray_shear(d), o.w, u_any_hit, r.g, r.best_t, r.best_tri, r.best_uv);
         r.state = done ? uint(RAY_INACTIVE) : uint(RAY_ACTIVE);
     }
     store_ray(r);

@@ -23,7 +23,7 @@ void main() {
                 r.state = carries_hit ? uint(RAY_INACTIVE) : uint(RAY_OVERFLOW);
                 break;
             }
-            if (texelFetch(u_grid_cells, r.g.cell, 0).g > 0u) {
+            if (top_cell_occupied(r.g.cell)) {
                 r.state = uint(RAY_WAIT);
                 break;
             }

@@ -20,6 +20,7 @@ from ..scene import VISIBLE_ALL
 from .grid import Grid
 
 REF_ROW_BITS = 12  # GRID_REF_ROW_BITS in grid.glsl
+LEAF_ROW_BITS = 12  # GRID_LEAF_ROW_BITS
 TRI_ROW_BITS = 10  # GRID_TRI_ROW_BITS
 RAY_TEXTURE_WIDTH = 1024
 NO_HIT = 0xFFFFFFFF
@@ -33,6 +34,9 @@ def _rows(count: int, row_bits: int) -> int:
 class GridTextures:
     grid: Grid
     cells: object
+    leaf_lo: object
+    leaf_size: object
+    leaves: object
     refs: object
     vertices: object
     normals: object | None  # corner normals, only for passes that shade hits
@@ -50,15 +54,29 @@ class GridTextures:
         tris = grid.triangles
         tri_rows = _rows(tris.count, TRI_ROW_BITS)
         ref_rows = _rows(grid.references.size, REF_ROW_BITS)
-        if max(tri_rows, ref_rows) > limit or max(grid.dims) > limit_3d:
+        leaf_rows = _rows(grid.ref_count.size, LEAF_ROW_BITS)
+        if max(tri_rows, ref_rows, leaf_rows) > limit or max(grid.dims) > limit_3d:
             raise GILayersError(
                 f"the scene is too large for this GPU's textures ({tris.count:,} triangles, "
-                f"{grid.references.size:,} grid references; limit {limit} rows of "
-                f"{1 << TRI_ROW_BITS} triangles): lower grid.density or simplify the scene"
+                f"{grid.references.size:,} grid references, {grid.ref_count.size:,} grid cells; limit {limit} rows "
+                f"of {1 << TRI_ROW_BITS} triangles): lower grid.density or simplify the scene"
             )
-        nz, ny, nx = grid.cell_count.shape
-        ranges = np.stack([grid.cell_first, grid.cell_count], axis=-1).astype(np.uint32)
-        cells = ctx.texture3d((nx, ny, nz), 2, ranges.tobytes(), dtype="u4")
+        nz, ny, nx = grid.leaf_first.shape
+        d = grid.leaf_dims.astype(np.uint32)
+        packed_dims = d[..., 0] | (d[..., 1] << 10) | (d[..., 2] << 20)  # 0: no leaf grid
+        top = np.stack([grid.leaf_first, packed_dims, grid.large_first, grid.large_count], axis=-1).astype(np.uint32)
+        cells = ctx.texture3d((nx, ny, nz), 4, top.tobytes(), dtype="u4")
+
+        def top_vectors(values: np.ndarray):
+            data = np.zeros((nz, ny, nx, 4), np.float32)
+            data[..., :3] = values
+            return ctx.texture3d((nx, ny, nz), 4, data.tobytes(), dtype="f4")
+
+        leaf_lo, leaf_size = top_vectors(grid.leaf_lo), top_vectors(grid.leaf_size)
+        leaves_data = np.zeros((leaf_rows << LEAF_ROW_BITS, 2), np.uint32)
+        leaves_data[: grid.ref_count.size, 0] = grid.ref_first
+        leaves_data[: grid.ref_count.size, 1] = grid.ref_count
+        leaves = ctx.texture((1 << LEAF_ROW_BITS, leaf_rows), 2, leaves_data.tobytes(), dtype="u4")
         refs_data = np.zeros(ref_rows << REF_ROW_BITS, np.uint32)
         refs_data[: grid.references.size] = grid.references
         refs = ctx.texture((1 << REF_ROW_BITS, ref_rows), 1, refs_data.tobytes(), dtype="u4")
@@ -77,13 +95,14 @@ class GridTextures:
         visibility = np.full(tris.count, VISIBLE_ALL, np.float32) if tris.visibility is None else tris.visibility
         vertices = per_corner_texture(tris.vertices, tris.terminator_offset, visibility.astype(np.float32))
         normals = per_corner_texture(tris.normals) if with_normals else None
-        for tex in (cells, refs, vertices, normals):
+        for tex in (cells, leaf_lo, leaf_size, leaves, refs, vertices, normals):
             if tex is not None:
                 tex.filter = (ctx.NEAREST, ctx.NEAREST)
-        return cls(grid, cells, refs, vertices, normals)
+        return cls(grid, cells, leaf_lo, leaf_size, leaves, refs, vertices, normals)
 
     def textures(self) -> dict:
-        named = {"u_grid_cells": self.cells, "u_grid_refs": self.refs, "u_tri_vertices": self.vertices}
+        named = {"u_grid_cells": self.cells, "u_grid_leaf_lo": self.leaf_lo, "u_grid_leaf_size": self.leaf_size,
+                 "u_grid_leaves": self.leaves, "u_grid_refs": self.refs, "u_tri_vertices": self.vertices}
         if self.normals is not None:
             named["u_tri_normals"] = self.normals
         return named
@@ -97,7 +116,7 @@ class GridTextures:
         }
 
     def release(self) -> None:
-        for tex in (self.cells, self.refs, self.vertices, self.normals):
+        for tex in (self.cells, self.leaf_lo, self.leaf_size, self.leaves, self.refs, self.vertices, self.normals):
             if tex is not None:
                 tex.release()
 

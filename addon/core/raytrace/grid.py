@@ -1,21 +1,32 @@
-"""The uniform grid: built on the CPU with numpy, traversed on the GPU (``grid.glsl``).
+"""The two-level grid: built on the CPU with numpy, traversed on the GPU (``grid.glsl``).
 
-Why a uniform grid: it is built in linear time with array operations alone (no tree,
-no Python loop over triangles) and traversed with a few registers per ray (a 3D DDA,
+Why grids: they are built in linear time with array operations alone (no tree, no
+Python loop over triangles) and traversed with a few registers per ray (a 3D DDA,
 Amanatides & Woo 1987), which suits fragment shaders on GLSL 4.1 without compute or
-storage buffers. Its weakness, "a teapot in a stadium", is bounded by the cell-count
-heuristic and by building only over the region the requested rays can reach.
+storage buffers.
 
-Build, all vectorised:
-1. resolution: about ``density * N`` cells (Cleary & Wyvill 1988; Wald et al. 2006 use
-   the same cube-root rule), near-cubic cells fitted to the bounds;
+Why two levels (Kalojanov, Billeter & Slusallek 2011, "Two-Level Grids for Ray Tracing
+on GPUs"): one uniform grid sizes its cells by the volume of the scene's box, not by
+its surfaces. A tilted terrain leaves 98 % of such cells empty and 30-60 triangles in
+each occupied one; a dense model in a big room ("a teapot in a stadium") lands in a
+handful of cells of hundreds of triangles. Here a coarse top grid covers the box, and
+every occupied top cell holds its own leaf grid, fitted to the bounding box of what it
+holds and resolved by its triangle count: cells follow the surfaces, the empty top
+cells cost one fetch each, and a dense model gets cells of a few triangles. A
+triangle wider than a top cell (a floor, a wall) would stretch every leaf grid it
+crosses to the whole cell; such triangles go instead into a short per-top-cell list
+that a ray tests once on entering the cell, and the leaf grid fits the rest.
+
+Build, all vectorised, the same steps at both levels:
+1. resolution: about ``density * N`` near-cubic cells over a box (Cleary & Wyvill
+   1988; Wald et al. 2006 use the same cube-root rule); ``TOP_DENSITY`` cells per
+   triangle at the top, ``density`` cells per referenced triangle in each leaf grid;
 2. candidate (triangle, cell) pairs from each triangle's bounding box of cells,
    expanded with ``np.repeat``;
-3. exact triangle/box overlap (the separating axis test of Akenine-Möller 2001: box
-   axes, triangle normal, the nine edge cross products) on pairs whose box spans more
-   than one cell, on coordinates centred on the cell, with the box grown by a few
-   float32 steps (a false positive costs one intersection test, a false negative is
-   a hole);
+3. exact triangle/box overlap (the separating axis test of Akenine-Möller 2001) on
+   pairs whose box spans more than one cell, on coordinates centred on the cell, with
+   the box grown by a few float32 steps (a false positive costs one intersection
+   test, a false negative is a hole);
 4. pairs grouped by cell with a two-pass LSD radix sort on 16-bit digits (numpy's
    stable sort of 16-bit keys is a radix sort: O(N)), then per-cell ranges by bincount.
 
@@ -32,16 +43,23 @@ import numpy as np
 from ..errors import GILayersError
 from .triangles import Triangles
 
-MAX_CELLS_PER_AXIS = 1024
-# Cells per triangle (lambda). 8: measured at 1M triangles (scripts/bench_raytrace.py,
-# README): against 2, primary rays 1.5x and AO rays 1.7x faster for 1.5x the memory; 16
-# adds ~15 % for 1.5x more. The bakes measured the same (512^2, 3 scenes: 10-20 %).
+MAX_CELLS_PER_AXIS = 1024  # top cells per axis (stages.glsl packs a cell in 3 x 10 bits)
+MAX_LEAF_CELLS_PER_AXIS = 128  # leaf cells per axis of one top cell (packed in 3 x 10 bits too)
+# Top cells per triangle. A top cell costs one fetch when empty and a leaf-grid entry
+# when not; leaf grids refine wherever triangles are, so the top level stays coarse.
+TOP_DENSITY = 1 / 16
+# A triangle whose box is wider than this share of a top cell on some axis is listed
+# per top cell rather than put in its leaf grid.
+LARGE_TRIANGLE_SHARE = 1.0
+LEAF_SIDE_PER_TRIANGLE = 1.0  # smallest leaf side, in mean triangle extents of its top cell
+# Leaf cells per triangle (lambda) in each occupied top cell's leaf grid.
 DEFAULT_DENSITY = 8.0
 DEFAULT_MEMORY_MB = 2048.0
 SAT_CHUNK = 1 << 20  # pairs tested at once: bounds the float64 temporaries (~0.4 GB)
-BYTES_PER_PAIR_BUILD = 40  # cell id (int64), triangle (int64), sort keys and order while building
+BYTES_PER_PAIR_BUILD = 56  # cell ids, triangle, cell coordinates and sort order while building
 BYTES_PER_TRIANGLE_GPU = 72  # 3 vertices + 3 normals, float32
-BYTES_PER_CELL_GPU = 8  # first reference, count
+BYTES_PER_TOP_CELL_GPU = 48  # first leaf, leaf resolution, first and count of large triangles; leaf box, leaf cell
+BYTES_PER_LEAF_GPU = 8  # first reference, count
 
 
 class GridMemoryError(GILayersError):
@@ -50,59 +68,85 @@ class GridMemoryError(GILayersError):
 
 @dataclass(frozen=True)
 class Grid:
-    lo: np.ndarray  # (3,) float64 view-space corner of cell (0, 0, 0)
-    cell_size: np.ndarray  # (3,) float64
-    dims: tuple[int, int, int]
-    cell_first: np.ndarray  # (nz, ny, nx) uint32 index into references
-    cell_count: np.ndarray  # (nz, ny, nx) uint32
-    references: np.ndarray  # (R,) uint32 triangle indices, grouped by cell
+    lo: np.ndarray  # (3,) float64 view-space corner of top cell (0, 0, 0)
+    cell_size: np.ndarray  # (3,) float64 top cell size
+    dims: tuple[int, int, int]  # top cells per axis (x, y, z)
+    leaf_first: np.ndarray  # (nz, ny, nx) uint32 index of the top cell's first leaf
+    leaf_dims: np.ndarray  # (nz, ny, nx, 3) int32 leaf cells per axis (x, y, z); 0 where empty
+    leaf_lo: np.ndarray  # (nz, ny, nx, 3) float64 corner of the top cell's leaf grid
+    leaf_size: np.ndarray  # (nz, ny, nx, 3) float64 leaf cell size
+    large_first: np.ndarray  # (nz, ny, nx) uint32 index into references of the top cell's large triangles
+    large_count: np.ndarray  # (nz, ny, nx) uint32 how many
+    ref_first: np.ndarray  # (L,) uint32 per leaf (x fastest, then y, z): first reference
+    ref_count: np.ndarray  # (L,) uint32 per leaf: reference count
+    references: np.ndarray  # (R,) uint32 triangle indices, grouped by leaf, then the large ones by top cell
     triangles: Triangles
-    candidate_pairs: int  # pairs the bounding boxes proposed, before the exact test
+    candidate_pairs: int  # leaf pairs the bounding boxes proposed, before the exact test
 
     @property
     def hi(self) -> np.ndarray:
         return self.lo + self.cell_size * np.array(self.dims)
 
+    @property
+    def occupied(self) -> np.ndarray:
+        """(nz, ny, nx) bool: top cells with something to test."""
+        return (self.leaf_dims[..., 0] > 0) | (self.large_count > 0)
+
+    def leaf_boxes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per leaf: (lo (L, 3), size (L, 3), top cell (L,) flat index)."""
+        top = np.flatnonzero(self.leaf_dims[..., 0].reshape(-1) > 0)
+        dims = self.leaf_dims.reshape(-1, 3)[top]
+        per = dims.prod(axis=1)
+        owner = np.repeat(top, per)
+        local = np.arange(int(per.sum())) - np.repeat(np.cumsum(per) - per, per)
+        d = dims[np.repeat(np.arange(top.size), per)]
+        coords = np.stack([local % d[:, 0], (local // d[:, 0]) % d[:, 1], local // (d[:, 0] * d[:, 1])], axis=1)
+        size = self.leaf_size.reshape(-1, 3)[owner]
+        return self.leaf_lo.reshape(-1, 3)[owner] + coords * size, size, owner
+
     def statistics(self) -> dict:
-        cells = int(np.prod(self.dims))
-        occupied = int(np.count_nonzero(self.cell_count))
+        top_cells = int(np.prod(self.dims))
+        leaves = int(self.ref_count.size)
+        occupied_leaves = int(np.count_nonzero(self.ref_count))
         return {
             "triangles": self.triangles.count,
             "cells": list(self.dims),
+            "occupied_top_cells": int(np.count_nonzero(self.occupied)),
+            "leaves": leaves,
             "references": int(self.references.size),
+            "large_triangle_references": int(self.large_count.sum()),
             "references_per_triangle": round(self.references.size / max(1, self.triangles.count), 3),
-            "occupied_cells": occupied,
-            "empty_cell_share": round(1 - occupied / max(1, cells), 4),
-            "largest_cell": int(self.cell_count.max()) if cells else 0,
-            "gpu_bytes": gpu_bytes(self.triangles.count, cells, int(self.references.size)),
+            "empty_leaf_share": round(1 - occupied_leaves / max(1, leaves), 4),
+            "largest_leaf": int(self.ref_count.max()) if leaves else 0,
+            "gpu_bytes": gpu_bytes(self.triangles.count, top_cells, leaves, int(self.references.size)),
         }
 
 
-def gpu_bytes(triangles: int, cells: int, references: int) -> int:
-    return triangles * BYTES_PER_TRIANGLE_GPU + cells * BYTES_PER_CELL_GPU + references * 4
+def gpu_bytes(triangles: int, top_cells: int, leaves: int, references: int) -> int:
+    return (triangles * BYTES_PER_TRIANGLE_GPU + top_cells * BYTES_PER_TOP_CELL_GPU
+            + leaves * BYTES_PER_LEAF_GPU + references * 4)
 
 
-def resolution(lo: np.ndarray, hi: np.ndarray, triangles: int, density: float) -> tuple[np.ndarray, tuple[int, int, int]]:
-    """Cell size and counts: about ``density * triangles`` near-cubic cells over [lo, hi].
+def resolutions(extent: np.ndarray, triangles: np.ndarray, density: float, max_cells: int,
+                min_side: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Cell sizes (K, 3) and counts (K, 3) for K boxes of ``extent`` (K, 3): about
+    ``density * triangles`` near-cubic cells each, at most ``max_cells`` per axis.
 
-    A flat or thin scene has a zero extent; it gets one layer of cells there, sized
-    by the other extents, so the cube root never sees a zero volume.
+    A flat or thin box has a zero extent; it gets one layer of cells there, sized by
+    the other extents, so the cube root never sees a zero volume.
     """
-    extent = np.maximum(hi - lo, 0.0)
-    largest = float(extent.max())
-    if largest <= 0 or triangles == 0:
-        return np.maximum(extent, 1.0), (1, 1, 1)
-    floor = largest * 1e-3
+    extent = np.maximum(np.asarray(extent, np.float64), 0.0)
+    largest = extent.max(axis=1, keepdims=True)
+    floor = np.where(largest > 0, largest * 1e-3, 1.0)
     padded = np.maximum(extent, floor)
-    target = max(1.0, density * triangles)
-    side = (np.prod(padded) / target) ** (1.0 / 3.0)
-    dims = np.clip(np.ceil(padded / side), 1, MAX_CELLS_PER_AXIS).astype(np.int64)
-    dims[extent <= floor] = 1
-    cell = np.maximum(extent, floor) / dims
-    return cell, (int(dims[0]), int(dims[1]), int(dims[2]))
+    target = np.maximum(1.0, density * np.asarray(triangles, np.float64))[:, None]
+    side = np.maximum(np.cbrt(np.prod(padded, axis=1, keepdims=True) / target), np.reshape(min_side, (-1, 1)))
+    dims = np.clip(np.ceil(padded / side), 1, max_cells).astype(np.int64)
+    dims[(extent <= floor) | (target <= 1.0)] = 1
+    return padded / dims, dims
 
 
-def build(triangles: Triangles, density: float = 2.0, memory_limit_mb: float = 2048,
+def build(triangles: Triangles, density: float = DEFAULT_DENSITY, memory_limit_mb: float = DEFAULT_MEMORY_MB,
           box: tuple[np.ndarray, np.ndarray] | None = None) -> Grid:
     """The grid over ``triangles`` (clipped to ``box`` when given)."""
     count = triangles.count
@@ -113,63 +157,142 @@ def build(triangles: Triangles, density: float = 2.0, memory_limit_mb: float = 2
     # A hair of slack so vertices on the bounds fall inside the first/last cells.
     pad = np.maximum(np.abs(lo), np.abs(hi)) * 1e-6 + (hi - lo).max() * 1e-6 + 1e-30
     lo, hi = lo - pad, hi + pad
-    cell, dims = resolution(lo, hi, count, density)
-    nx, ny, nz = dims
-    cells = nx * ny * nz
+    cell, top_dims = resolutions((hi - lo)[None], [count], TOP_DENSITY, MAX_CELLS_PER_AXIS)
+    cell, top_dims = cell[0], top_dims[0]
+    nx, ny, nz = (int(x) for x in top_dims)
+    top_cells = nx * ny * nz
     limit = memory_limit_mb * 1024 * 1024
     if count == 0:
-        zeros = np.zeros((nz, ny, nx), np.uint32)
-        return Grid(lo, cell, dims, zeros, zeros.copy(), np.zeros(0, np.uint32), triangles, 0)
+        none = np.zeros((nz, ny, nx), np.uint32)
+        return Grid(lo, cell, (nx, ny, nz), none, np.zeros((nz, ny, nx, 3), np.int32), np.zeros((nz, ny, nx, 3)),
+                    np.zeros((nz, ny, nx, 3)), none, none.copy(), np.zeros(0, np.uint32), np.zeros(0, np.uint32),
+                    np.zeros(0, np.uint32), triangles, 0)
 
     # The GPU walks cells in float32: grow each cell by a few float32 steps of the
     # coordinates' magnitude (and a hair of the cell) so no boundary rounds past a
     # reference. A false positive costs one intersection test; a miss would be a hole.
-    slack = 8 * np.finfo(np.float32).eps * float(np.abs(np.concatenate([lo, hi])).max()) + 1e-4 * cell
-    half = cell * 0.5 + slack
-    v = triangles.vertices.astype(np.float64)
-    rel_lo = (v.min(axis=1) - slack - lo) / cell
-    rel_hi = (v.max(axis=1) + slack - lo) / cell
-    top = np.array(dims) - 1
-    c0 = np.clip(np.floor(rel_lo), 0, top).astype(np.int64)
-    c1 = np.clip(np.floor(rel_hi), 0, top).astype(np.int64)
+    magnitude_slack = 16 * np.finfo(np.float32).eps * float(np.abs(np.concatenate([lo, hi])).max())
+    v32 = triangles.vertices
+    v_min, v_max = v32.min(axis=1).astype(np.float64), v32.max(axis=1).astype(np.float64)
+
+    def memory_check(pairs: int, leaves: int, stage: str) -> None:
+        estimate = gpu_bytes(count, top_cells, leaves, pairs) + pairs * BYTES_PER_PAIR_BUILD
+        if estimate > limit:
+            raise GridMemoryError(
+                f"the ray-tracing grid for {count:,} triangles would need about {estimate / 2**20:,.0f} MB "
+                f"({leaves:,} {stage} cells, up to {pairs:,} triangle references), over the limit of "
+                f"{memory_limit_mb:g} MB: lower grid.density (now {density:g}) or raise grid.memory_mb"
+            )
+
+    # Top level: every triangle against the top cells.
+    everyone = np.arange(count, dtype=np.int64)
+    top_slack = magnitude_slack + 1e-4 * cell
+    tri_of_top, top_xyz, _ = overlapping_cells(v32, v_min, v_max, everyone, lo, cell, top_dims, top_slack,
+                                               lambda pairs: memory_check(pairs, top_cells, "top"))
+    top_id = top_xyz[:, 0] + nx * (top_xyz[:, 1] + ny * top_xyz[:, 2])
+    order = radix_argsort(top_id, top_cells)
+    tri_of_top, top_id, top_xyz = tri_of_top[order], top_id[order], top_xyz[order]
+    del order
+    large = ((v_max - v_min) > LARGE_TRIANGLE_SHARE * cell).any(axis=1)[tri_of_top]
+    large_tri, large_top = tri_of_top[large], top_id[large]  # still grouped by top cell
+    tri_of_top, top_id, top_xyz = tri_of_top[~large], top_id[~large], top_xyz[~large]
+    del large
+    held = np.bincount(top_id, minlength=top_cells)
+    occupied = np.flatnonzero(held)
+
+    # Each top cell's leaf grid fits the box of what it holds (each triangle's box
+    # clipped to the top cell), so a small dense model gets cells of its own size.
+    starts = np.cumsum(held)[occupied] - held[occupied]
+    cell_lo = lo + top_xyz[starts] * cell
+    box_lo, box_hi = np.zeros((0, 3)), np.zeros((0, 3))
+    if occupied.size:
+        box_lo = np.minimum.reduceat(np.maximum(v_min[tri_of_top], lo + top_xyz * cell), starts, axis=0)
+        box_hi = np.maximum.reduceat(np.minimum(v_max[tri_of_top], lo + (top_xyz + 1) * cell), starts, axis=0)
+    box_lo = np.maximum(box_lo, cell_lo) - top_slack
+    box_hi = np.minimum(box_hi, cell_lo + cell) + top_slack
+    # Leaves no smaller than the triangles they hold: on a surface, cells below the
+    # triangles' size multiply references without shortening the lists a ray tests.
+    extent = (v_max - v_min).max(axis=1)[tri_of_top]
+    typical = np.add.reduceat(extent, starts) / held[occupied] if occupied.size else np.zeros(0)
+    leaf_size, leaf_res = resolutions(box_hi - box_lo, held[occupied], density, MAX_LEAF_CELLS_PER_AXIS,
+                                      LEAF_SIDE_PER_TRIANGLE * typical)
+    per_top = leaf_res.prod(axis=1)
+    first_leaf = np.cumsum(per_top) - per_top
+    leaves = int(per_top.sum())
+
+    # Leaf level: each (triangle, top cell) pair against that cell's leaves.
+    slot = np.repeat(np.arange(occupied.size), held[occupied])  # the occupied top cell of each top pair
+    # Inside a top cell the DDA's rounding is that of the cell's own coordinates (rays
+    # start at the camera, the view-space origin, or on nearby surfaces), so a small
+    # model far from the scene's largest coordinates keeps leaves of its own size.
+    local_magnitude = np.maximum(np.abs(box_lo), np.abs(box_hi)).max(axis=1, keepdims=True)
+    leaf_slack = (16 * np.finfo(np.float32).eps * local_magnitude + 1e-4 * leaf_size)[slot]
+    pair_of_leaf, leaf_xyz, candidates = overlapping_cells(
+        v32, v_min, v_max, tri_of_top, box_lo[slot], leaf_size[slot], leaf_res[slot], leaf_slack,
+        lambda pairs: memory_check(pairs, leaves, "leaf"))
+    s = slot[pair_of_leaf]
+    r = leaf_res[s]
+    leaf_id = first_leaf[s] + leaf_xyz[:, 0] + r[:, 0] * (leaf_xyz[:, 1] + r[:, 1] * leaf_xyz[:, 2])
+    references = tri_of_top[pair_of_leaf]
+    del s, r, leaf_xyz, pair_of_leaf, slot
+    order = radix_argsort(leaf_id, leaves)
+    references = np.concatenate([references[order], large_tri]).astype(np.uint32)
+    ref_count = np.bincount(leaf_id, minlength=leaves).astype(np.uint32)
+    ref_first = (np.cumsum(ref_count, dtype=np.int64) - ref_count).astype(np.uint32)
+    large_count = np.bincount(large_top, minlength=top_cells)
+    large_first = leaf_id.size + np.cumsum(large_count) - large_count
+
+    def per_top_cell(values, width, dtype):
+        out = np.zeros((top_cells, width), dtype)
+        out[occupied] = values.reshape(occupied.size, width)
+        return out.reshape(nz, ny, nx, width)
+
+    shape = (nz, ny, nx)
+    return Grid(lo, cell, (nx, ny, nz), per_top_cell(first_leaf, 1, np.uint32)[..., 0],
+                per_top_cell(leaf_res, 3, np.int32), per_top_cell(box_lo, 3, np.float64),
+                per_top_cell(leaf_size, 3, np.float64), large_first.astype(np.uint32).reshape(shape),
+                large_count.astype(np.uint32).reshape(shape), ref_first, ref_count, references, triangles, candidates)
+
+
+def overlapping_cells(v32, v_min, v_max, tri, origin, cell, dims, slack, check_memory):
+    """The cells each item overlaps: item k is triangle ``tri[k]`` against a grid with
+    corner ``origin``, cell size ``cell`` and ``dims`` cells per axis, each given once
+    (3,) for all items or per item (K, 3).
+
+    Returns (item of each pair, the pair's cell coordinates (P, 3) int32, candidate
+    pairs before the exact test). Cells are grown by ``slack`` ((3,) or (K, 3)).
+    """
+
+    def of(values, index):
+        return values[index] if np.ndim(values) == 2 else values
+
+    top = np.asarray(dims) - 1
+    c0 = np.clip(np.floor((v_min[tri] - slack - origin) / cell), 0, top).astype(np.int32)
+    c1 = np.clip(np.floor((v_max[tri] + slack - origin) / cell), 0, top).astype(np.int32)
     span = c1 - c0 + 1
-    per_triangle = span.prod(axis=1)
-    pairs = int(per_triangle.sum())
-    estimate = gpu_bytes(count, cells, pairs) + pairs * BYTES_PER_PAIR_BUILD
-    if estimate > limit:
-        raise GridMemoryError(
-            f"the ray-tracing grid for {count:,} triangles would need about {estimate / 2**20:,.0f} MB "
-            f"({cells:,} cells, up to {pairs:,} triangle references), over the limit of {memory_limit_mb:g} MB: "
-            f"lower grid.density (now {density:g}) or raise grid.memory_mb"
-        )
-
-    triangle_of_pair = np.repeat(np.arange(count, dtype=np.int64), per_triangle)
-    first_pair = np.cumsum(per_triangle) - per_triangle
-    local = np.arange(pairs, dtype=np.int64) - np.repeat(first_pair, per_triangle)
-    sx = span[triangle_of_pair, 0]
-    sy = span[triangle_of_pair, 1]
-    cx = c0[triangle_of_pair, 0] + local % sx
-    cy = c0[triangle_of_pair, 1] + (local // sx) % sy
-    cz = c0[triangle_of_pair, 2] + local // (sx * sy)
+    count = span.prod(axis=1, dtype=np.int64)
+    pairs = int(count.sum())
+    check_memory(pairs)
+    item = np.repeat(np.arange(tri.size, dtype=np.int64), count)
+    local = (np.arange(pairs, dtype=np.int64) - np.repeat(np.cumsum(count) - count, count)).astype(np.int32)
+    sx, sy = span[item, 0], span[item, 1]
+    xyz = c0[item]
+    xyz[:, 0] += local % sx
+    xyz[:, 1] += (local // sx) % sy
+    xyz[:, 2] += local // (sx * sy)
     del local, sx, sy
-
-    keep = per_triangle[triangle_of_pair] == 1  # one cell: the box test already decided
+    keep = count[item] == 1  # one cell: the box test already decided
     multi = np.flatnonzero(~keep)
     # Centred on their cells, the coordinates are of the cell's size: float32 holds them
     # to 1e-7 of a cell, far inside the slack.
-    v32 = v.astype(np.float32)
-    lo32, cell32 = lo.astype(np.float32), cell.astype(np.float32)
+    origin32, cell32, slack32 = (np.asarray(x, np.float32) for x in (origin, cell, slack))
     for start in range(0, multi.size, SAT_CHUNK):
         chosen = multi[start:start + SAT_CHUNK]
-        centre = lo32 + (np.stack([cx[chosen], cy[chosen], cz[chosen]], axis=1).astype(np.float32) + 0.5) * cell32
-        keep[chosen] = triangle_box_overlap(v32[triangle_of_pair[chosen]] - centre[:, None, :], half)
-    cell_id = (cx + nx * (cy + ny * cz))[keep]
-    references = triangle_of_pair[keep]
-    order = radix_argsort(cell_id, cells)
-    references = references[order].astype(np.uint32)
-    counts = np.bincount(cell_id, minlength=cells).astype(np.uint32)
-    first = (np.cumsum(counts, dtype=np.int64) - counts).astype(np.uint32)
-    return Grid(lo, cell, dims, first.reshape(nz, ny, nx), counts.reshape(nz, ny, nx), references, triangles, pairs)
+        owner = item[chosen]
+        size = of(cell32, owner)
+        centre = of(origin32, owner) + (xyz[chosen] + np.float32(0.5)) * size
+        keep[chosen] = triangle_box_overlap(v32[tri[owner]] - centre[:, None, :], size * 0.5 + of(slack32, owner))
+    return item[keep], xyz[keep], pairs
 
 
 def radix_argsort(keys: np.ndarray, key_limit: int) -> np.ndarray:
@@ -185,18 +308,16 @@ def radix_argsort(keys: np.ndarray, key_limit: int) -> np.ndarray:
 
 def triangle_box_overlap(tri: np.ndarray, half: np.ndarray) -> np.ndarray:
     """Separating-axis test of triangles (P, 3, 3), already centred on their boxes,
-    against boxes of half-size ``half`` (3,) (Akenine-Möller 2001, "Fast 3D
-    Triangle-Box Overlap Testing").
+    against boxes of half-size ``half`` ((P, 3), or (3,) for all) (Akenine-Möller 2001,
+    "Fast 3D Triangle-Box Overlap Testing").
 
     The three box axes need no test here: the candidate cells came from the
     triangle's bounding box. What remains is the nine axes ``unit_axis x edge`` and
     the triangle's plane. Written per coordinate on 1-D arrays: numpy reductions
     over a length-3 axis are several times slower.
     """
-    x = [tri[:, k, 0] for k in range(3)]
-    y = [tri[:, k, 1] for k in range(3)]
-    z = [tri[:, k, 2] for k in range(3)]
-    hx, hy, hz = (float(h) for h in half)
+    x, y, z = np.ascontiguousarray(tri.transpose(2, 1, 0))  # [axis][corner] -> (P,)
+    hx, hy, hz = np.ascontiguousarray(np.broadcast_to(half, (tri.shape[0], 3)).T)
 
     def separated(p0, p1, p2, radius):
         return (np.minimum(np.minimum(p0, p1), p2) > radius) | (np.maximum(np.maximum(p0, p1), p2) < -radius)
@@ -210,6 +331,7 @@ def triangle_box_overlap(tri: np.ndarray, half: np.ndarray) -> np.ndarray:
     overlap = np.abs(distance) <= np.abs(nx) * hx + np.abs(ny) * hy + np.abs(nz) * hz
     alive = np.flatnonzero(overlap)
     x, y, z = ([c[alive] for c in axis] for axis in (x, y, z))
+    hx, hy, hz = hx[alive], hy[alive], hz[alive]
     survives = np.ones(alive.size, dtype=bool)
     for i in range(3):
         j = (i + 1) % 3

@@ -1,22 +1,32 @@
-// Ray tracing through the uniform grid built by addon/core/raytrace/grid.py.
+// Ray tracing through the two-level grid built by addon/core/raytrace/grid.py.
 //
 // Data (all textures, so it runs on GLSL 4.1 without storage buffers):
-//   u_grid_cells     usampler3D RG32UI: per cell (first reference, reference count)
-//   u_grid_refs      usampler2D R32UI:  triangle indices grouped by cell, row-major,
+//   u_grid_cells     usampler3D RGBA32UI: per top cell (first leaf, leaf cells per axis
+//                    packed x | y << 10 | z << 20 or 0 without a leaf grid, first and
+//                    count of its large triangles' references)
+//   u_grid_leaf_lo   sampler3D RGBA32F: per top cell, the corner of its leaf grid
+//   u_grid_leaf_size sampler3D RGBA32F: per top cell, its leaf cell size
+//   u_grid_leaves    usampler2D RG32UI: per leaf (first reference, reference count),
+//                    row-major, GRID_LEAF_ROW_BITS bits of leaf index per row
+//   u_grid_refs      usampler2D R32UI:  triangle indices grouped by leaf, row-major,
 //                    GRID_REF_ROW_BITS bits of index per row
 //   u_tri_vertices   sampler2D RGBA32F: 3 texels per triangle (v0, v1, v2; view space),
 //                    GRID_TRI_ROW_BITS bits of triangle index per row; v0.w holds the
 //                    triangle's terminator offset cutoff
-//   u_grid_lo, u_grid_cell, u_grid_dims: the grid's box and cells
+//   u_grid_lo, u_grid_cell, u_grid_dims: the top grid's box and cells
 //
 // Stages, as in the lecture this project grew from: voxel precalculation (grid_enter:
 // clip the ray to the grid's box, find the entry cell, or report the ray dead), the
 // traverser (grid_step: a 3D DDA, Amanatides & Woo 1987, "A Fast Voxel Traversal
-// Algorithm for Ray Tracing") and the intersector (grid_intersect_cell: every triangle
-// referenced by the current cell, watertight). rt_stage_*.frag run the stages as
+// Algorithm for Ray Tracing", over the top cells) and the intersector
+// (grid_intersect_cell: the same DDA through the top cell's leaf grid, testing every
+// triangle of each leaf it crosses, watertight). rt_stage_*.frag run the stages as
 // separate passes over textures of ray states; grid_trace loops them in one shader.
 
 uniform usampler3D u_grid_cells;
+uniform sampler3D u_grid_leaf_lo;
+uniform sampler3D u_grid_leaf_size;
+uniform usampler2D u_grid_leaves;
 uniform usampler2D u_grid_refs;
 uniform sampler2D u_tri_vertices;
 uniform vec3 u_grid_lo;
@@ -24,6 +34,7 @@ uniform vec3 u_grid_cell;
 uniform ivec3 u_grid_dims;
 
 #define GRID_REF_ROW_BITS 12
+#define GRID_LEAF_ROW_BITS 12
 #define GRID_TRI_ROW_BITS 10
 #define GRID_INFINITY 3.0e38
 
@@ -101,35 +112,37 @@ bool intersect_triangle(vec3 o, RayShear r, uint tri, float tmin, float tmax, ou
     return true;
 }
 
-// Traversal state of one ray between stages.
+// Traversal state of one ray in one grid (the top grid between stages, or a leaf grid
+// inside the intersector).
 struct GridRay {
     ivec3 cell;
     vec3 t_next;   // ray distance at which the next cell boundary on each axis is crossed
     float t_end;   // the ray's last distance inside the grid (and its tmax)
 };
 
-// Voxel precalculation: clip [tmin, tmax] to the grid's box (slabs, with axis-parallel
-// rays handled without dividing by zero) and find the cell the ray starts in.
-bool grid_enter(vec3 o, vec3 d, float tmin, float tmax, out GridRay g) {
-    vec3 hi = u_grid_lo + u_grid_cell * vec3(u_grid_dims);
+// Voxel precalculation for a grid of `dims` cells of size `cell` from corner `lo`:
+// clip [tmin, tmax] to its box (slabs, with axis-parallel rays handled without
+// dividing by zero) and find the cell the ray starts in.
+bool dda_enter(vec3 o, vec3 d, float tmin, float tmax, vec3 lo, vec3 cell, ivec3 dims, out GridRay g) {
+    vec3 hi = lo + cell * vec3(dims);
     float t0 = tmin, t1 = tmax;
     for (int i = 0; i < 3; i++) {
         if (d[i] == 0.0) {
-            if (o[i] < u_grid_lo[i] || o[i] > hi[i]) return false;
+            if (o[i] < lo[i] || o[i] > hi[i]) return false;
         } else {
-            float ta = (u_grid_lo[i] - o[i]) / d[i], tb = (hi[i] - o[i]) / d[i];
+            float ta = (lo[i] - o[i]) / d[i], tb = (hi[i] - o[i]) / d[i];
             t0 = max(t0, min(ta, tb));
             t1 = min(t1, max(ta, tb));
         }
     }
     if (t0 > t1) return false;
     vec3 p = o + d * t0;
-    g.cell = clamp(ivec3(floor((p - u_grid_lo) / u_grid_cell)), ivec3(0), u_grid_dims - 1);
+    g.cell = clamp(ivec3(floor((p - lo) / cell)), ivec3(0), dims - 1);
     for (int i = 0; i < 3; i++) {
         if (d[i] == 0.0) {
             g.t_next[i] = GRID_INFINITY;
         } else {
-            float boundary = u_grid_lo[i] + u_grid_cell[i] * float(g.cell[i] + (d[i] > 0.0 ? 1 : 0));
+            float boundary = lo[i] + cell[i] * float(g.cell[i] + (d[i] > 0.0 ? 1 : 0));
             g.t_next[i] = (boundary - o[i]) / d[i];
         }
     }
@@ -143,30 +156,72 @@ float cell_exit(GridRay g) {
 
 // The traverser: move to the neighbouring cell through the nearest boundary; false when
 // that leaves the grid or the ray's range.
-bool grid_step(vec3 d, inout GridRay g) {
+bool dda_step(vec3 d, vec3 cell, ivec3 dims, inout GridRay g) {
     float t = cell_exit(g);
     if (t > g.t_end) return false;
     int axis = g.t_next.x <= g.t_next.y ? (g.t_next.x <= g.t_next.z ? 0 : 2) : (g.t_next.y <= g.t_next.z ? 1 : 2);
     int step = d[axis] > 0.0 ? 1 : -1;
     g.cell[axis] += step;
-    if (g.cell[axis] < 0 || g.cell[axis] >= u_grid_dims[axis]) return false;
-    g.t_next[axis] += u_grid_cell[axis] / abs(d[axis]);
+    if (g.cell[axis] < 0 || g.cell[axis] >= dims[axis]) return false;
+    g.t_next[axis] += cell[axis] / abs(d[axis]);
     return true;
 }
 
-// The intersector: test the current cell's triangles, keeping the nearest hit found so
-// far in (best_t, best_tri, best_uv). With any_hit the first hit ends the search.
-// Returns true when the search is over: a hit inside this cell (a hit beyond the cell's
-// exit may be beaten by a triangle of a later cell, so it waits until the ray gets there).
-bool grid_intersect_cell(vec3 o, RayShear r, float tmin, bool any_hit, GridRay g,
-                         inout float best_t, inout uint best_tri, inout vec2 best_uv) {
-    uvec2 range = texelFetch(u_grid_cells, g.cell, 0).rg;
-    for (uint k = range.x; k < range.x + range.y; k++) {
+bool grid_enter(vec3 o, vec3 d, float tmin, float tmax, out GridRay g) {
+    return dda_enter(o, d, tmin, tmax, u_grid_lo, u_grid_cell, u_grid_dims, g);
+}
+
+bool grid_step(vec3 d, inout GridRay g) {
+    return dda_step(d, u_grid_cell, u_grid_dims, g);
+}
+
+bool top_cell_occupied(ivec3 cell) {
+    uvec4 top = texelFetch(u_grid_cells, cell, 0);
+    return top.y != 0u || top.w != 0u;
+}
+
+// The triangles of references [first, first + count), keeping the nearest hit so far
+// in (best_t, best_tri, best_uv). True when any_hit and something was hit.
+bool intersect_references(vec3 o, RayShear r, float tmin, bool any_hit, uint first, uint count,
+                          inout float best_t, inout uint best_tri, inout vec2 best_uv) {
+    for (uint k = first; k < first + count; k++) {
         uint tri = reference(k);
         float t; vec2 uv;
         if (intersect_triangle(o, r, tri, tmin, best_t, t, uv)) {
             best_t = t; best_tri = tri; best_uv = uv;
             if (any_hit) return true;
+        }
+    }
+    return false;
+}
+
+uvec2 leaf_references(uint leaf) {
+    ivec2 texel = ivec2(int(leaf & ((1u << GRID_LEAF_ROW_BITS) - 1u)), int(leaf >> GRID_LEAF_ROW_BITS));
+    return texelFetch(u_grid_leaves, texel, 0).rg;
+}
+
+// The intersector: test the current top cell's large triangles, then walk its leaf
+// grid, if it has one (the same DDA, over the part of the ray inside the top cell and
+// before the best hit so far), testing each leaf's triangles. With any_hit the first
+// hit ends the search. Returns true when the search is over: a hit inside the leaf
+// being tested (a hit beyond a leaf's exit may be beaten by a triangle of a later leaf,
+// and one beyond the top cell's exit by a later top cell, so it waits until the ray
+// gets there).
+bool grid_intersect_cell(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, GridRay g,
+                         inout float best_t, inout uint best_tri, inout vec2 best_uv) {
+    uvec4 top = texelFetch(u_grid_cells, g.cell, 0);
+    if (intersect_references(o, r, tmin, any_hit, top.z, top.w, best_t, best_tri, best_uv)) return true;
+    ivec3 dims = ivec3(int(top.y & 1023u), int((top.y >> 10) & 1023u), int(top.y >> 20));
+    vec3 lo = texelFetch(u_grid_leaf_lo, g.cell, 0).xyz;
+    vec3 cell = texelFetch(u_grid_leaf_size, g.cell, 0).xyz;
+    GridRay leaf;
+    if (top.y != 0u && dda_enter(o, d, tmin, min(min(cell_exit(g), g.t_end), best_t), lo, cell, dims, leaf)) {
+        int leaves = dims.x + dims.y + dims.z + 3;  // a ray crosses at most this many
+        for (int i = 0; i < leaves; i++) {
+            uvec2 range = leaf_references(top.x + uint(leaf.cell.x + dims.x * (leaf.cell.y + dims.y * leaf.cell.z)));
+            if (intersect_references(o, r, tmin, any_hit, range.x, range.y, best_t, best_tri, best_uv)) return true;
+            if (best_tri != 0xFFFFFFFFu && best_t <= cell_exit(leaf)) return true;
+            if (!dda_step(d, cell, dims, leaf)) break;
         }
     }
     return best_tri != 0xFFFFFFFFu && best_t <= cell_exit(g);
@@ -180,7 +235,7 @@ bool grid_trace(vec3 o, vec3 d, float tmin, float tmax, bool any_hit, out float 
     RayShear r = ray_shear(d);
     int cells = u_grid_dims.x + u_grid_dims.y + u_grid_dims.z + 3;  // a ray crosses at most this many
     for (int i = 0; i < cells; i++) {
-        if (grid_intersect_cell(o, r, tmin, any_hit, g, t, tri, uv)) return true;
+        if (grid_intersect_cell(o, d, r, tmin, any_hit, g, t, tri, uv)) return true;
         if (!grid_step(d, g)) break;
     }
     return tri != 0xFFFFFFFFu;
