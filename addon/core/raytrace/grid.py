@@ -267,8 +267,14 @@ def overlapping_cells(v32, v_min, v_max, tri, origin, cell, dims, slack, check_m
         return values[index] if np.ndim(values) == 2 else values
 
     top = np.asarray(dims) - 1
-    c0 = np.clip(np.floor((v_min[tri] - slack - origin) / cell), 0, top).astype(np.int32)
-    c1 = np.clip(np.floor((v_max[tri] + slack - origin) / cell), 0, top).astype(np.int32)
+    f0 = np.floor((v_min[tri] - slack - origin) / cell)
+    f1 = np.floor((v_max[tri] + slack - origin) / cell)
+    # Axes on which the triangle's whole box lies within one cell (also where the grid
+    # ends before the triangle does): the exact test below needs fewer axes there.
+    within_one = f0 == f1
+    c0 = np.clip(f0, 0, top).astype(np.int32)
+    c1 = np.clip(f1, 0, top).astype(np.int32)
+    del f0, f1
     span = c1 - c0 + 1
     count = span.prod(axis=1, dtype=np.int64)
     pairs = int(count.sum())
@@ -281,17 +287,28 @@ def overlapping_cells(v32, v_min, v_max, tri, origin, cell, dims, slack, check_m
     xyz[:, 1] += (local // sx) % sy
     xyz[:, 2] += local // (sx * sy)
     del local, sx, sy
-    keep = count[item] == 1  # one cell: the box test already decided
-    multi = np.flatnonzero(~keep)
+    # A triangle whose box lies within one cell on two axes lies in that column:
+    # connected and reaching both ends, it crosses every cell of the column. Within one
+    # cell on one axis, it lies in that slab, and only its outline in the other two axes
+    # can miss a cell. Only the others need the full test.
+    spread_axes = 3 - within_one.sum(axis=1)
+    spanning_axes = spread_axes[item]
+    keep = (count[item] == 1) | (spanning_axes <= 1)
     # Centred on their cells, the coordinates are of the cell's size: float32 holds them
     # to 1e-7 of a cell, far inside the slack.
     origin32, cell32, slack32 = (np.asarray(x, np.float32) for x in (origin, cell, slack))
-    for start in range(0, multi.size, SAT_CHUNK):
-        chosen = multi[start:start + SAT_CHUNK]
-        owner = item[chosen]
-        size = of(cell32, owner)
-        centre = of(origin32, owner) + (xyz[chosen] + np.float32(0.5)) * size
-        keep[chosen] = triangle_box_overlap(v32[tri[owner]] - centre[:, None, :], size * 0.5 + of(slack32, owner))
+    for flat in (None, 0, 1, 2):
+        if flat is None:
+            tested = np.flatnonzero(~keep & (spanning_axes == 3))
+        else:
+            tested = np.flatnonzero(~keep & (spanning_axes == 2) & within_one[item, flat])
+        for start in range(0, tested.size, SAT_CHUNK):
+            chosen = tested[start:start + SAT_CHUNK]
+            owner = item[chosen]
+            size = of(cell32, owner)
+            centre = of(origin32, owner) + (xyz[chosen] + np.float32(0.5)) * size
+            keep[chosen] = triangle_box_overlap(v32[tri[owner]] - centre[:, None, :], size * 0.5 + of(slack32, owner),
+                                                flat)
     return item[keep], xyz[keep], pairs
 
 
@@ -306,7 +323,7 @@ def radix_argsort(keys: np.ndarray, key_limit: int) -> np.ndarray:
     return order
 
 
-def triangle_box_overlap(tri: np.ndarray, half: np.ndarray) -> np.ndarray:
+def triangle_box_overlap(tri: np.ndarray, half: np.ndarray, flat: int | None = None) -> np.ndarray:
     """Separating-axis test of triangles (P, 3, 3), already centred on their boxes,
     against boxes of half-size ``half`` ((P, 3), or (3,) for all) (Akenine-Möller 2001,
     "Fast 3D Triangle-Box Overlap Testing").
@@ -315,12 +332,25 @@ def triangle_box_overlap(tri: np.ndarray, half: np.ndarray) -> np.ndarray:
     triangle's bounding box. What remains is the nine axes ``unit_axis x edge`` and
     the triangle's plane. Written per coordinate on 1-D arrays: numpy reductions
     over a length-3 axis are several times slower.
+
+    ``flat``: the triangle is known to lie within the box's extent on that axis, so
+    only its outline in the other two matters: the three axes ``flat x edge``.
     """
     x, y, z = np.ascontiguousarray(tri.transpose(2, 1, 0))  # [axis][corner] -> (P,)
     hx, hy, hz = np.ascontiguousarray(np.broadcast_to(half, (tri.shape[0], 3)).T)
 
     def separated(p0, p1, p2, radius):
         return (np.minimum(np.minimum(p0, p1), p2) > radius) | (np.maximum(np.maximum(p0, p1), p2) < -radius)
+
+    if flat is not None:
+        u, w = [(y, z), (z, x), (x, y)][flat]
+        hu, hw = [(hy, hz), (hz, hx), (hx, hy)][flat]
+        overlap = np.ones(tri.shape[0], dtype=bool)
+        for i in range(3):
+            j = (i + 1) % 3
+            eu, ew = u[j] - u[i], w[j] - w[i]
+            overlap &= ~separated(*(-ew * u[k] + eu * w[k] for k in range(3)), np.abs(ew) * hu + np.abs(eu) * hw)
+        return overlap
 
     # The plane first: it rejects most candidates of small triangles, and the nine
     # edge axes then run on the survivors only.
