@@ -1,4 +1,4 @@
-"""Benchmark: the uniform-grid GPU tracer against Embree on the same rays.
+"""Benchmark: the two-level-grid GPU tracer against Embree on the same rays.
 
     source scripts/lib/env.sh && ensure_venv 5.3
     $VENV/bin/python -m pip install -r requirements/bench.txt   # embreex, for this script only

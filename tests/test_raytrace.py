@@ -1,4 +1,4 @@
-"""The uniform-grid ray tracer on stiff cases, each against an answer computed here.
+"""The two-level-grid ray tracer on stiff cases, each against an answer computed here.
 
 Expected answers come from a float64 brute-force intersector written in this file
 (Möller & Trumbore 1997: a different algorithm from the shader's watertight test, so a

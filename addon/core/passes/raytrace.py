@@ -97,7 +97,7 @@ class GridPass(Pass):
     needs = ("gbuffer",)
     makes = ("grid",)
     parameters = {
-        "density": Param(grid_build.DEFAULT_DENSITY, 0.01, 64.0, "grid cells per triangle (the resolution heuristic's lambda)"),
+        "density": Param(grid_build.DEFAULT_DENSITY, 0.01, 64.0, "leaf cells per triangle in each top cell (the resolution heuristic's lambda)"),
         "memory_mb": Param(grid_build.DEFAULT_MEMORY_MB, 16.0, 1.0e6, "refuse to build a grid needing more memory than this (MB)"),
     }
 
@@ -143,7 +143,7 @@ class AORTPass(Pass):
     name = "ao_rt"
     needs = ("surfaces", "grid")
     makes = ("ao_rt",)
-    layers = (ao_layer_spec("ao_rt", "ray-traced AO through the uniform grid, as Cycles' AO pass computes it; 0 for background"),)
+    layers = (ao_layer_spec("ao_rt", "ray-traced AO through the two-level grid, as Cycles' AO pass computes it; 0 for background"),)
     parameters = {
         "samples": Param(16, 1, 65536, "rays per pixel"),
         "batch": Param(8, 1, 256, "rays per pixel per draw (long draws can trip GPU watchdogs)"),

@@ -1,2 +1,2 @@
-"""Ray tracing through a uniform grid: CPU build (``grid``), GPU traversal (``gpu``,
+"""Ray tracing through a two-level grid: CPU build (``grid``), GPU traversal (``gpu``,
 ``shaders/raytrace/grid.glsl``), the scene as triangles (``triangles``)."""

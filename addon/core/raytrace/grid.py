@@ -51,11 +51,13 @@ TOP_DENSITY = 1 / 16
 # A triangle whose box is wider than this share of a top cell on some axis is listed
 # per top cell rather than put in its leaf grid.
 LARGE_TRIANGLE_SHARE = 1.0
-LEAF_SIDE_PER_TRIANGLE = 1.0  # smallest leaf side, in mean triangle extents of its top cell
+LEAF_SIDE_PER_TRIANGLE = 1.25  # smallest leaf side, in mean triangle extents of its top cell
 # Leaf cells per triangle (lambda) in each occupied top cell's leaf grid.
 DEFAULT_DENSITY = 8.0
 DEFAULT_MEMORY_MB = 2048.0
-SAT_CHUNK = 1 << 20  # pairs tested at once: bounds the float64 temporaries (~0.4 GB)
+# Pairs tested at once: the test's few dozen float32 temporaries then stay in cache
+# (measured at 1M triangles: 2^17 builds 1.2x faster than 2^20, as fast as 2^15).
+SAT_CHUNK = 1 << 17
 BYTES_PER_PAIR_BUILD = 56  # cell ids, triangle, cell coordinates and sort order while building
 BYTES_PER_TRIANGLE_GPU = 72  # 3 vertices + 3 normals, float32
 BYTES_PER_TOP_CELL_GPU = 48  # first leaf, leaf resolution, first and count of large triangles; leaf box, leaf cell
@@ -173,7 +175,9 @@ def build(triangles: Triangles, density: float = DEFAULT_DENSITY, memory_limit_m
     # reference. A false positive costs one intersection test; a miss would be a hole.
     magnitude_slack = 16 * np.finfo(np.float32).eps * float(np.abs(np.concatenate([lo, hi])).max())
     v32 = triangles.vertices
-    v_min, v_max = v32.min(axis=1).astype(np.float64), v32.max(axis=1).astype(np.float64)
+    # Per coordinate: numpy reductions over a length-3 axis are several times slower.
+    v_min = np.minimum(np.minimum(v32[:, 0], v32[:, 1]), v32[:, 2]).astype(np.float64)
+    v_max = np.maximum(np.maximum(v32[:, 0], v32[:, 1]), v32[:, 2]).astype(np.float64)
 
     def memory_check(pairs: int, leaves: int, stage: str) -> None:
         estimate = gpu_bytes(count, top_cells, leaves, pairs) + pairs * BYTES_PER_PAIR_BUILD
@@ -193,7 +197,8 @@ def build(triangles: Triangles, density: float = DEFAULT_DENSITY, memory_limit_m
     order = radix_argsort(top_id, top_cells)
     tri_of_top, top_id, top_xyz = tri_of_top[order], top_id[order], top_xyz[order]
     del order
-    large = ((v_max - v_min) > LARGE_TRIANGLE_SHARE * cell).any(axis=1)[tri_of_top]
+    wide = (v_max - v_min) > LARGE_TRIANGLE_SHARE * cell
+    large = (wide[:, 0] | wide[:, 1] | wide[:, 2])[tri_of_top]
     large_tri, large_top = tri_of_top[large], top_id[large]  # still grouped by top cell
     tri_of_top, top_id, top_xyz = tri_of_top[~large], top_id[~large], top_xyz[~large]
     del large
@@ -212,7 +217,8 @@ def build(triangles: Triangles, density: float = DEFAULT_DENSITY, memory_limit_m
     box_hi = np.minimum(box_hi, cell_lo + cell) + top_slack
     # Leaves no smaller than the triangles they hold: on a surface, cells below the
     # triangles' size multiply references without shortening the lists a ray tests.
-    extent = (v_max - v_min).max(axis=1)[tri_of_top]
+    size = v_max - v_min
+    extent = np.maximum(np.maximum(size[:, 0], size[:, 1]), size[:, 2])[tri_of_top]
     typical = np.add.reduceat(extent, starts) / held[occupied] if occupied.size else np.zeros(0)
     leaf_size, leaf_res = resolutions(box_hi - box_lo, held[occupied], density, MAX_LEAF_CELLS_PER_AXIS,
                                       LEAF_SIDE_PER_TRIANGLE * typical)
