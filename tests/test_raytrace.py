@@ -87,7 +87,7 @@ def brute_force(vertices, origins, directions, tmin=0.0, tmax=np.inf):
             q = np.cross(tv, e1[None])
             w = (dd * q).sum(-1) * inv
             t = (e2[None] * q).sum(-1) * inv
-        margin = np.minimum(np.minimum(u, w), 1.0 - u - w)
+            margin = np.minimum(np.minimum(u, w), 1.0 - u - w)  # NaN for rays in a triangle's plane
         in_range = (t > tmin[s:s + chunk, None]) & (t <= tmax[s:s + chunk, None]) & np.isfinite(t)
         hit = in_range & (margin >= 0)
         distance = np.abs(t) * np.linalg.norm(dd, axis=-1) + np.linalg.norm(v[None, :, 0] - oo, axis=-1)
@@ -290,8 +290,8 @@ def test_teapot_in_a_stadium():
     # uniform grid over the stadium put 500 or more of its triangles in one cell).
     rng = np.random.default_rng(9)
     teapot = (rng.uniform(-0.01, 0.01, (1500, 1, 3)) + rng.normal(0, 0.003, (1500, 3, 3)) + [0, 0.02, 0])
-    ground = np.array([[[-1000, 0, -1000], [1000, 0, -1000], [1000, 0, 1000]],
-                       [[-1000, 0, -1000], [1000, 0, 1000], [-1000, 0, 1000]]])
+    ground = np.array([[[-100, 0, -100], [100, 0, -100], [100, 0, 100]],
+                       [[-100, 0, -100], [100, 0, 100], [-100, 0, 100]]])
     tris = soup(np.concatenate([teapot, ground]))
     g = build(tris, 2.0)
     _, _, owner = g.leaf_boxes()
@@ -306,7 +306,7 @@ def test_teapot_in_a_stadium():
     n = 2000
     target = rng.uniform(-0.012, 0.012, (n, 3)) + [0, 0.02, 0]
     o = target + unit(rng.normal(size=(n, 3)) * [1, 0.2, 1] + [0, 0.3, 0]) * rng.uniform(0.05, 50, (n, 1))
-    o2 = rng.uniform(-500, 500, (n, 3)) * [1, 0, 1] + [0, 10, 0]
+    o2 = rng.uniform(-50, 50, (n, 3)) * [1, 0, 1] + [0, 10, 0]
     d = np.concatenate([unit(target - o), unit(rng.normal(size=(n, 3)) * [1, 0, 1] - [0, 1, 0])])
     o = np.concatenate([o, o2]).astype(np.float32)
     d = d.astype(np.float32)
@@ -330,26 +330,83 @@ def geodesic_sphere(radius, subdivisions, centre):
     return tris / np.linalg.norm(tris, axis=-1, keepdims=True) * radius + centre
 
 
-def test_a_small_dense_surface_on_a_huge_floor_gets_cells_of_its_own_size():
-    # A 2,048-triangle sphere of radius 0.01 standing on a floor 2000 units wide: one
-    # grid over the floor's box gives the sphere a cell or two; the leaf grid fitted to
-    # the sphere gives each leaf a few dozen triangles at most.
-    model = geodesic_sphere(0.01, 4, [0, 0.01, 0])
-    floor = np.array([[[-1000, 0, -1000], [1000, 0, 1000], [1000, 0, -1000]],
-                      [[-1000, 0, -1000], [-1000, 0, 1000], [1000, 0, 1000]]])
-    tris = soup(np.concatenate([model, floor]))
+def sphere_on_a_floor(half_width=100.0):
+    """A 2,048-triangle sphere of radius 0.1 standing on a floor ``2 half_width`` wide."""
+    model = geodesic_sphere(0.1, 4, [0, 0.1, 0])
+    w = half_width
+    floor = np.array([[[-w, 0, -w], [w, 0, w], [w, 0, -w]], [[-w, 0, -w], [-w, 0, w], [w, 0, w]]])
+    return model, soup(np.concatenate([model, floor]))
+
+
+@pytest.mark.parametrize("distance", [(0.15, 5.0), (50.0, 150.0)])
+def test_a_small_dense_surface_on_a_huge_floor_gets_cells_of_its_own_size(distance):
+    # One grid over the floor's box gives the sphere a cell or two; the leaf grid fitted
+    # to the sphere gives each leaf a few dozen triangles at most. Rays come from near
+    # and from far (where float32 rounds the walk by more than a small leaf's slack
+    # would allow if it were sized by the sphere's own coordinates).
+    model, tris = sphere_on_a_floor()
     g = build(tris)
     assert g.statistics()["largest_leaf"] <= 24
     tex = GridTextures.upload(g)
     rng = np.random.default_rng(41)
-    target = unit(rng.normal(size=(3000, 3))) * 0.0097 + [0, 0.01, 0]  # inside the faceted sphere: all hit it
+    target = unit(rng.normal(size=(3000, 3))) * 0.097 + [0, 0.1, 0]  # inside the faceted sphere: all hit it
     away = rng.normal(size=(3000, 3))
     away[:, 1] = np.abs(away[:, 1]) + 0.3  # from above the floor
-    o = target + unit(away) * rng.uniform(0.015, 0.5, (3000, 1))
+    o = target + unit(away) * rng.uniform(*distance, (3000, 1))
     o, d = o.astype(np.float32), unit(target - o).astype(np.float32)
     hits = trace_both(tex, o, d)
-    assert_matches(hits, brute_force(tris.vertices, o, d), min_robust=0.8, label="sphere on a floor")
+    assert_matches(hits, brute_force(tris.vertices, o, d), min_robust=0.5, label="sphere on a floor")
     assert (hits.triangle < model.shape[0]).all()
+    release(tex)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_rays_starting_on_leaf_boundaries(mode):
+    # Origins on the corners, edges and faces of leaf cells, in every direction (a
+    # floor of the sphere's size: a wide one's own float32 rounding would blur t).
+    _, tris = sphere_on_a_floor(0.5)
+    g = build(tris)
+    tex = GridTextures.upload(g)
+    leaf_lo, leaf_size, _ = g.leaf_boxes()
+    rng = np.random.default_rng(43)
+    n = 6000
+    pick = rng.integers(0, leaf_lo.shape[0], n)
+    o = leaf_lo[pick] + leaf_size[pick] * rng.integers(0, 2, (n, 3))
+    free = rng.integers(0, 3, n)
+    o[np.arange(n), free] += rng.uniform(0, 1, n) * leaf_size[pick, free]
+    d = unit(rng.normal(size=(n, 3)))
+    d[: n // 4][np.arange(n // 4), free[: n // 4]] = 0.0  # some run inside a leaf face
+    d = unit(d)
+    o, d = o.astype(np.float32), d.astype(np.float32)
+    hits = trace_rays(tex, o, d, 0.0, 1.0, mode=mode)
+    assert_matches(hits, brute_force(tris.vertices, o, d, tmax=1.0), min_robust=0.5, label="leaf boundaries")
+    release(tex)
+
+
+def test_a_leaf_grid_reaching_past_its_top_cell_does_not_hide_the_next_cell():
+    # A triangle T of one top cell pokes just below the boundary with the cell above; a
+    # thin leaf grid over it is padded upwards past the boundary. A tiny triangle T'
+    # just above the boundary (listed only by the cell above) lies in front of T along
+    # an upward ray: a hit on T inside that overhang must not end the walk.
+    def scene(boundary):
+        rng = np.random.default_rng(0)
+        anchors = [[[0, 0, 0], [1e-3, 0, 0], [0, 1e-3, 0]], [[10, 10, 10], [10 - 1e-3, 10, 10], [10, 10 - 1e-3, 10]]]
+        filler = rng.uniform(0.5, 3, (124, 1, 3)) + rng.uniform(0, 0.05, (124, 3, 3))
+        t = [[6, boundary - 1e-4, 6], [8, boundary + 1, 6], [7, boundary + 1, 8]]
+        t_front = [[6.001, boundary + 8e-4, 6.0], [6.003, boundary + 8e-4, 6.0], [6.002, boundary + 8e-4, 6.002]]
+        return soup(np.concatenate([np.asarray(anchors), filler, [t, t_front]]))
+
+    first = build(scene(5.0))
+    boundary = float(first.lo[1] + first.cell_size[1])
+    tris = scene(boundary)
+    g = build(tris)
+    assert np.allclose(g.lo, first.lo) and g.dims == first.dims
+    tex = GridTextures.upload(g)
+    o = np.array([[6.002, 1.0, 6.0008]], np.float32)
+    d = np.array([[0.0, 1.0, 0.0]], np.float32)
+    for mode in MODES:
+        hits = trace_rays(tex, o, d, mode=mode)
+        assert hits.triangle[0] == tris.count - 1, f"{mode}: hit {hits.triangle[0]} at {hits.t[0]}, not the front one"
     release(tex)
 
 

@@ -58,7 +58,7 @@ class GridTextures:
         if max(tri_rows, ref_rows, leaf_rows) > limit or max(grid.dims) > limit_3d:
             raise GILayersError(
                 f"the scene is too large for this GPU's textures ({tris.count:,} triangles, "
-                f"{grid.references.size:,} grid references, {grid.ref_count.size:,} grid cells; limit {limit} rows "
+                f"{grid.references.size:,} grid references, {grid.ref_count.size:,} leaf cells; limit {limit} rows "
                 f"of {1 << TRI_ROW_BITS} triangles): lower grid.density or simplify the scene"
             )
         nz, ny, nx = grid.leaf_first.shape

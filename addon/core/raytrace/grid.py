@@ -59,6 +59,7 @@ DEFAULT_MEMORY_MB = 2048.0
 # (measured at 1M triangles: 2^17 builds 1.2x faster than 2^20, as fast as 2^15).
 SAT_CHUNK = 1 << 17
 BYTES_PER_PAIR_BUILD = 56  # cell ids, triangle, cell coordinates and sort order while building
+BYTES_PER_TOP_PAIR_BUILD = 200  # a (triangle, top cell) pair's leaf-grid corner, cell, size and bounds
 BYTES_PER_TRIANGLE_GPU = 72  # 3 vertices + 3 normals, float32
 BYTES_PER_TOP_CELL_GPU = 48  # first leaf, leaf resolution, first and count of large triangles; leaf box, leaf cell
 BYTES_PER_LEAF_GPU = 8  # first reference, count
@@ -134,8 +135,9 @@ def resolutions(extent: np.ndarray, triangles: np.ndarray, density: float, max_c
     """Cell sizes (K, 3) and counts (K, 3) for K boxes of ``extent`` (K, 3): about
     ``density * triangles`` near-cubic cells each, at most ``max_cells`` per axis.
 
-    A flat or thin box has a zero extent; it gets one layer of cells there, sized by
-    the other extents, so the cube root never sees a zero volume.
+    A flat or thin box has a zero extent; it gets one layer of cells there, padded to
+    1e-3 of its largest extent (from the box's low corner up), so the cube root never
+    sees a zero volume.
     """
     extent = np.maximum(np.asarray(extent, np.float64), 0.0)
     largest = extent.max(axis=1, keepdims=True)
@@ -170,17 +172,21 @@ def build(triangles: Triangles, density: float = DEFAULT_DENSITY, memory_limit_m
                     np.zeros((nz, ny, nx, 3)), none, none.copy(), np.zeros(0, np.uint32), np.zeros(0, np.uint32),
                     np.zeros(0, np.uint32), triangles, 0)
 
-    # The GPU walks cells in float32: grow each cell by a few float32 steps of the
-    # coordinates' magnitude (and a hair of the cell) so no boundary rounds past a
-    # reference. A false positive costs one intersection test; a miss would be a hole.
-    magnitude_slack = 16 * np.finfo(np.float32).eps * float(np.abs(np.concatenate([lo, hi])).max())
+    # The GPU walks cells in float32, with rounding of about float32's epsilon times the
+    # distance from the ray's origin: the camera (the view-space origin) or a surface
+    # inside the grid's box. Every cell, top and leaf, grows by a few such steps of the
+    # larger of the two (and a hair of the cell) so no boundary rounds past a reference.
+    # A false positive costs one intersection test; a miss would be a hole.
+    reach = max(float(np.abs(np.concatenate([lo, hi])).max()), float(np.linalg.norm(hi - lo)))
+    magnitude_slack = 16 * np.finfo(np.float32).eps * reach
     v32 = triangles.vertices
     # Per coordinate: numpy reductions over a length-3 axis are several times slower.
     v_min = np.minimum(np.minimum(v32[:, 0], v32[:, 1]), v32[:, 2]).astype(np.float64)
     v_max = np.maximum(np.maximum(v32[:, 0], v32[:, 1]), v32[:, 2]).astype(np.float64)
 
-    def memory_check(pairs: int, leaves: int, stage: str) -> None:
-        estimate = gpu_bytes(count, top_cells, leaves, pairs) + pairs * BYTES_PER_PAIR_BUILD
+    def memory_check(pairs: int, leaves: int, stage: str, top_pairs: int = 0) -> None:
+        estimate = (gpu_bytes(count, top_cells, leaves, pairs) + pairs * BYTES_PER_PAIR_BUILD
+                    + top_pairs * BYTES_PER_TOP_PAIR_BUILD)
         if estimate > limit:
             raise GridMemoryError(
                 f"the ray-tracing grid for {count:,} triangles would need about {estimate / 2**20:,.0f} MB "
@@ -208,13 +214,11 @@ def build(triangles: Triangles, density: float = DEFAULT_DENSITY, memory_limit_m
     # Each top cell's leaf grid fits the box of what it holds (each triangle's box
     # clipped to the top cell), so a small dense model gets cells of its own size.
     starts = np.cumsum(held)[occupied] - held[occupied]
-    cell_lo = lo + top_xyz[starts] * cell
     box_lo, box_hi = np.zeros((0, 3)), np.zeros((0, 3))
     if occupied.size:
         box_lo = np.minimum.reduceat(np.maximum(v_min[tri_of_top], lo + top_xyz * cell), starts, axis=0)
         box_hi = np.maximum.reduceat(np.minimum(v_max[tri_of_top], lo + (top_xyz + 1) * cell), starts, axis=0)
-    box_lo = np.maximum(box_lo, cell_lo) - top_slack
-    box_hi = np.minimum(box_hi, cell_lo + cell) + top_slack
+    box_lo, box_hi = box_lo - top_slack, box_hi + top_slack
     # Leaves no smaller than the triangles they hold: on a surface, cells below the
     # triangles' size multiply references without shortening the lists a ray tests.
     size = v_max - v_min
@@ -228,14 +232,10 @@ def build(triangles: Triangles, density: float = DEFAULT_DENSITY, memory_limit_m
 
     # Leaf level: each (triangle, top cell) pair against that cell's leaves.
     slot = np.repeat(np.arange(occupied.size), held[occupied])  # the occupied top cell of each top pair
-    # Inside a top cell the DDA's rounding is that of the cell's own coordinates (rays
-    # start at the camera, the view-space origin, or on nearby surfaces), so a small
-    # model far from the scene's largest coordinates keeps leaves of its own size.
-    local_magnitude = np.maximum(np.abs(box_lo), np.abs(box_hi)).max(axis=1, keepdims=True)
-    leaf_slack = (16 * np.finfo(np.float32).eps * local_magnitude + 1e-4 * leaf_size)[slot]
+    leaf_slack = (magnitude_slack + 1e-4 * leaf_size)[slot]
     pair_of_leaf, leaf_xyz, candidates = overlapping_cells(
         v32, v_min, v_max, tri_of_top, box_lo[slot], leaf_size[slot], leaf_res[slot], leaf_slack,
-        lambda pairs: memory_check(pairs, leaves, "leaf"))
+        lambda pairs: memory_check(pairs, leaves, "leaf", slot.size))
     s = slot[pair_of_leaf]
     r = leaf_res[s]
     leaf_id = first_leaf[s] + leaf_xyz[:, 0] + r[:, 0] * (leaf_xyz[:, 1] + r[:, 1] * leaf_xyz[:, 2])

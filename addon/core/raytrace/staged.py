@@ -4,9 +4,9 @@ The seed's design (a GPU ray tracer in stages, each a fragment-shader pass over 
 texture of rays): ray generation (here the caller's ray arrays, uploaded as two
 textures), voxel precalculation (``rt_stage_enter.frag``: entry cell, or dead when
 the ray misses the grid), then, looped, the intersector (``rt_stage_intersect.frag``:
-waiting rays test their cell's triangles) and the traverser
-(``rt_stage_traverse.frag``: active rays walk the DDA to the next cell holding
-triangles). States are those of ``grid.glsl``: active, wait, dead, inactive (hit
+waiting rays walk their top cell's leaf grid and test its triangles) and the
+traverser (``rt_stage_traverse.frag``: active rays walk the DDA to the next top cell
+holding triangles). States are those of ``grid.glsl``: active, wait, dead, inactive (hit
 found), overflow (left the grid). The loop stops when an occlusion query counts no
 ray left active or waiting (``rt_stage_count.frag``).
 

@@ -8,8 +8,9 @@
 //   u_grid_leaf_size sampler3D RGBA32F: per top cell, its leaf cell size
 //   u_grid_leaves    usampler2D RG32UI: per leaf (first reference, reference count),
 //                    row-major, GRID_LEAF_ROW_BITS bits of leaf index per row
-//   u_grid_refs      usampler2D R32UI:  triangle indices grouped by leaf, row-major,
-//                    GRID_REF_ROW_BITS bits of index per row
+//   u_grid_refs      usampler2D R32UI:  triangle indices grouped by leaf, then each
+//                    top cell's large triangles; row-major, GRID_REF_ROW_BITS bits of
+//                    index per row
 //   u_tri_vertices   sampler2D RGBA32F: 3 texels per triangle (v0, v1, v2; view space),
 //                    GRID_TRI_ROW_BITS bits of triangle index per row; v0.w holds the
 //                    triangle's terminator offset cutoff
@@ -211,20 +212,25 @@ bool grid_intersect_cell(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, G
                          inout float best_t, inout uint best_tri, inout vec2 best_uv) {
     uvec4 top = texelFetch(u_grid_cells, g.cell, 0);
     if (intersect_references(o, r, tmin, any_hit, top.z, top.w, best_t, best_tri, best_uv)) return true;
-    ivec3 dims = ivec3(int(top.y & 1023u), int((top.y >> 10) & 1023u), int(top.y >> 20));
-    vec3 lo = texelFetch(u_grid_leaf_lo, g.cell, 0).xyz;
-    vec3 cell = texelFetch(u_grid_leaf_size, g.cell, 0).xyz;
+    // A hit is final once the walk has covered every distance before it: up to the
+    // current leaf's exit, and never past the top cell's (a thin leaf grid may reach
+    // a little beyond its top cell, into space another top cell answers for).
+    float top_exit = cell_exit(g);
+    ivec3 leaf_dims = ivec3(int(top.y & 1023u), int((top.y >> 10) & 1023u), int(top.y >> 20));
+    vec3 leaf_lo = texelFetch(u_grid_leaf_lo, g.cell, 0).xyz;
+    vec3 leaf_cell = texelFetch(u_grid_leaf_size, g.cell, 0).xyz;
     GridRay leaf;
-    if (top.y != 0u && dda_enter(o, d, tmin, min(min(cell_exit(g), g.t_end), best_t), lo, cell, dims, leaf)) {
-        int leaves = dims.x + dims.y + dims.z + 3;  // a ray crosses at most this many
-        for (int i = 0; i < leaves; i++) {
-            uvec2 range = leaf_references(top.x + uint(leaf.cell.x + dims.x * (leaf.cell.y + dims.y * leaf.cell.z)));
+    if (top.y != 0u && dda_enter(o, d, tmin, min(min(top_exit, g.t_end), best_t), leaf_lo, leaf_cell, leaf_dims, leaf)) {
+        int most = leaf_dims.x + leaf_dims.y + leaf_dims.z + 3;  // a ray crosses at most this many leaves
+        for (int i = 0; i < most; i++) {
+            uint index = top.x + uint(leaf.cell.x + leaf_dims.x * (leaf.cell.y + leaf_dims.y * leaf.cell.z));
+            uvec2 range = leaf_references(index);
             if (intersect_references(o, r, tmin, any_hit, range.x, range.y, best_t, best_tri, best_uv)) return true;
-            if (best_tri != 0xFFFFFFFFu && best_t <= cell_exit(leaf)) return true;
-            if (!dda_step(d, cell, dims, leaf)) break;
+            if (best_tri != 0xFFFFFFFFu && best_t <= min(cell_exit(leaf), top_exit)) return true;
+            if (!dda_step(d, leaf_cell, leaf_dims, leaf)) break;
         }
     }
-    return best_tri != 0xFFFFFFFFu && best_t <= cell_exit(g);
+    return best_tri != 0xFFFFFFFFu && best_t <= top_exit;
 }
 
 // The whole loop in one shader. Returns true on a hit with t in (tmin, tmax].
