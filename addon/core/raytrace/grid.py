@@ -232,10 +232,11 @@ def build(triangles: Triangles, density: float = DEFAULT_DENSITY, memory_limit_m
 
     # Leaf level: each (triangle, top cell) pair against that cell's leaves.
     slot = np.repeat(np.arange(occupied.size), held[occupied])  # the occupied top cell of each top pair
+    top_pairs = slot.size
     leaf_slack = (magnitude_slack + 1e-4 * leaf_size)[slot]
     pair_of_leaf, leaf_xyz, candidates = overlapping_cells(
         v32, v_min, v_max, tri_of_top, box_lo[slot], leaf_size[slot], leaf_res[slot], leaf_slack,
-        lambda pairs: memory_check(pairs, leaves, "leaf", slot.size))
+        lambda pairs: memory_check(pairs, leaves, "leaf", top_pairs))
     s = slot[pair_of_leaf]
     r = leaf_res[s]
     leaf_id = first_leaf[s] + leaf_xyz[:, 0] + r[:, 0] * (leaf_xyz[:, 1] + r[:, 1] * leaf_xyz[:, 2])
