@@ -308,7 +308,7 @@ def markdown(rows) -> str:
             rounds = f"{p['iterations']} / {ao['iterations']}" if "iterations" in p else "–"
             lines.append(
                 f"| {row.get('scene', 'terrain')} | {row['triangles']:,} | {row['density']:g} | {'x'.join(map(str, g['cells']))} | "
-                f"{g['references_per_triangle']:.2f} | {g.get('empty_leaf_share', g.get('empty_cell_share', 0)):.0%} | {row['build_s']:.2f} | "
+                f"{g['references_per_triangle']:.2f} | {g['empty_leaf_share']:.0%} | {row['build_s']:.2f} | "
                 f"{row['build_ns_per_triangle']:.0f} | {g['gpu_bytes'] / 2**20:.0f} | {mode} | "
                 f"{rate(p['rays_per_s'], p['rays_per_cpu_s'])} | {rate(ao['rays_per_s'], ao['rays_per_cpu_s'])} | {rounds} | "
                 + (f"{e['build_s']:.2f} | {rate(e['primary_rays_per_s'], e['primary_rays_per_cpu_s'])} | "

@@ -157,21 +157,10 @@ def in_frame(scene: SceneArrays, world_to_frame: np.ndarray) -> SceneArrays:
 # -- GPU data of the baked meshes ------------------------------------------------------------
 
 
-def _rows(count: int) -> int:
-    return max(1, -(-count // (1 << ROW_BITS)))
-
-
 def _texture(data: np.ndarray, per_triangle: int, components: int, dtype: str):
-    """Triangle data (T, per_triangle, components) as a texture of ``1 << ROW_BITS``
-    triangles per row (the layout of ``bake/uv_triangle.glsl`` and ``bake_points.frag``)."""
-    ctx = gl.context()
-    count = data.shape[0]
-    rows = _rows(count)
-    padded = np.zeros((rows << ROW_BITS, per_triangle, components), data.dtype)
-    padded[:count] = data
-    tex = ctx.texture(((1 << ROW_BITS) * per_triangle, rows), components, padded.tobytes(), dtype=dtype)
-    tex.filter = (ctx.NEAREST, ctx.NEAREST)
-    return tex
+    """Triangle data (T, per_triangle, components) in the layout of
+    ``bake/uv_triangle.glsl`` and ``bake_points.frag``."""
+    return gl.row_texture(data.reshape(-1, per_triangle, components), ROW_BITS, dtype)
 
 
 def position_ids(positions: np.ndarray) -> np.ndarray:

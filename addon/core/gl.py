@@ -207,6 +207,25 @@ def fullscreen(fragment: str, target, textures: dict | None = None, uniforms: di
     vao.render(ctx.TRIANGLES, vertices=3)
 
 
+def rows_for(count: int, row_bits: int) -> int:
+    """Rows of a data texture holding ``count`` items, ``1 << row_bits`` to a row."""
+    return max(1, -(-count // (1 << row_bits)))
+
+
+def row_texture(items: np.ndarray, row_bits: int, dtype: str):
+    """Per-item data (N, texels per item, components) as a texture of ``1 << row_bits``
+    items per row, padded with zeros, read texel by texel (the shaders' ``row_texel``):
+    large arrays fit the texture size limit that one row of N items would not."""
+    ctx = context()
+    count, per, components = items.shape
+    rows = rows_for(count, row_bits)
+    padded = np.zeros((rows << row_bits, per, components), items.dtype)
+    padded[:count] = items
+    tex = ctx.texture((per << row_bits, rows), components, padded.tobytes(), dtype=dtype)
+    tex.filter = (ctx.NEAREST, ctx.NEAREST)
+    return tex
+
+
 def finish() -> None:
     """Wait for the GPU, so that timings measure work done rather than work queued."""
     context().finish()

@@ -38,8 +38,7 @@ uniform int u_max_depth;
 out vec4 out_sum;
 
 vec4 shading_texel(uint tri, int k) {
-    ivec2 texel = ivec2(int(tri & ((1u << GRID_TRI_ROW_BITS) - 1u)) * 2 + k, int(tri >> GRID_TRI_ROW_BITS));
-    return texelFetch(u_tri_shading, texel, 0);
+    return texelFetch(u_tri_shading, row_texel(tri, GRID_TRI_ROW_BITS, 2, k), 0);
 }
 
 vec3 random3(ivec2 texel, int sample_index, int dimension) {

@@ -50,20 +50,18 @@ REFLECTION_SPEC = LayerSpec(
 
 
 def triangle_shading(scene, triangles) -> np.ndarray:
-    """(rows, 2 << TRI_ROW_BITS, 4) float32: per triangle (albedo, IOR) and (emission, 0)
-    from its instance's shading, laid out as ``u_tri_vertices`` rows."""
-    count = triangles.count
-    rows = max(1, -(-count // (1 << TRI_ROW_BITS)))
-    data = np.zeros((rows << TRI_ROW_BITS, 2, 4), np.float32)
+    """(T, 2, 4) float32: per triangle (albedo, IOR) and (emission, 0) from its
+    instance's shading."""
+    data = np.zeros((triangles.count, 2, 4), np.float32)
     shading = scene.instance_shading
     if shading is None:
-        data[:count, 0, :3] = DEFAULT_ALBEDO
+        data[:, 0, :3] = DEFAULT_ALBEDO
     else:
         index = triangles.instance
-        data[:count, 0, :3] = shading.albedo[index]
-        data[:count, 0, 3] = shading.glass_ior[index]
-        data[:count, 1, :3] = shading.emission[index]
-    return data.reshape(rows, (2 << TRI_ROW_BITS), 4)
+        data[:, 0, :3] = shading.albedo[index]
+        data[:, 0, 3] = shading.glass_ior[index]
+        data[:, 1, :3] = shading.emission[index]
+    return data
 
 
 class ReflectionRTPass(Pass):
@@ -93,10 +91,8 @@ class ReflectionRTPass(Pass):
         camera = scene.camera
         grid = frame.resources["grid"]
         size = frame.resources["gbuffer"]["size"]
-        ctx = gl.context()
-        data = triangle_shading(scene, grid.grid.triangles)
-        shading = ctx.texture((data.shape[1], data.shape[0]), 4, data.tobytes(), dtype="f4")
-        shading.filter = (ctx.NEAREST, ctx.NEAREST)
+        # Laid out as u_tri_vertices is, two texels per triangle.
+        shading = gl.row_texture(triangle_shading(scene, grid.grid.triangles), TRI_ROW_BITS, "f4")
         lights, light_uniforms = light_gpu.light_texture(scene.lights)
         try:
             sums = accumulate(

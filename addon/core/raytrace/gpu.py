@@ -26,10 +26,6 @@ RAY_TEXTURE_WIDTH = 1024
 NO_HIT = 0xFFFFFFFF
 
 
-def _rows(count: int, row_bits: int) -> int:
-    return max(1, -(-count // (1 << row_bits)))
-
-
 @dataclass
 class GridTextures:
     grid: Grid
@@ -52,9 +48,9 @@ class GridTextures:
         limit = ctx.info["GL_MAX_TEXTURE_SIZE"]
         limit_3d = ctx.info["GL_MAX_3D_TEXTURE_SIZE"]
         tris = grid.triangles
-        tri_rows = _rows(tris.count, TRI_ROW_BITS)
-        ref_rows = _rows(grid.references.size, REF_ROW_BITS)
-        leaf_rows = _rows(grid.ref_count.size, LEAF_ROW_BITS)
+        tri_rows = gl.rows_for(tris.count, TRI_ROW_BITS)
+        ref_rows = gl.rows_for(grid.references.size, REF_ROW_BITS)
+        leaf_rows = gl.rows_for(grid.ref_count.size, LEAF_ROW_BITS)
         if max(tri_rows, ref_rows, leaf_rows) > limit or max(grid.dims) > limit_3d:
             raise GILayersError(
                 f"the scene is too large for this GPU's textures ({tris.count:,} triangles, "
@@ -73,31 +69,25 @@ class GridTextures:
             return ctx.texture3d((nx, ny, nz), 4, data.tobytes(), dtype="f4")
 
         leaf_lo, leaf_size = top_vectors(grid.leaf_lo), top_vectors(grid.leaf_size)
-        leaves_data = np.zeros((leaf_rows << LEAF_ROW_BITS, 2), np.uint32)
-        leaves_data[: grid.ref_count.size, 0] = grid.ref_first
-        leaves_data[: grid.ref_count.size, 1] = grid.ref_count
-        leaves = ctx.texture((1 << LEAF_ROW_BITS, leaf_rows), 2, leaves_data.tobytes(), dtype="u4")
-        refs_data = np.zeros(ref_rows << REF_ROW_BITS, np.uint32)
-        refs_data[: grid.references.size] = grid.references
-        refs = ctx.texture((1 << REF_ROW_BITS, ref_rows), 1, refs_data.tobytes(), dtype="u4")
+        leaves = gl.row_texture(np.stack([grid.ref_first, grid.ref_count], axis=-1)[:, None, :], LEAF_ROW_BITS, "u4")
+        refs = gl.row_texture(grid.references.astype(np.uint32)[:, None, None], REF_ROW_BITS, "u4")
 
         def per_corner_texture(values: np.ndarray, w0: np.ndarray | None = None, w1: np.ndarray | None = None):
-            data = np.zeros((tri_rows << TRI_ROW_BITS, 3, 4), np.float32)
-            data[: tris.count, :, :3] = values
+            data = np.zeros((tris.count, 3, 4), np.float32)
+            data[:, :, :3] = values
             if w0 is not None:
-                data[: tris.count, 0, 3] = w0
+                data[:, 0, 3] = w0
             if w1 is not None:
-                data[: tris.count, 1, 3] = w1
-            return ctx.texture((3 << TRI_ROW_BITS, tri_rows), 4, data.tobytes(), dtype="f4")
+                data[:, 1, 3] = w1
+            return gl.row_texture(data, TRI_ROW_BITS, "f4")
 
         # v1.w: the VISIBLE_* bits as a float (small integers are exact; raw bits would be
         # denormals, which GPUs may flush to zero).
         visibility = np.full(tris.count, VISIBLE_ALL, np.float32) if tris.visibility is None else tris.visibility
         vertices = per_corner_texture(tris.vertices, tris.terminator_offset, visibility.astype(np.float32))
         normals = per_corner_texture(tris.normals) if with_normals else None
-        for tex in (cells, leaf_lo, leaf_size, leaves, refs, vertices, normals):
-            if tex is not None:
-                tex.filter = (ctx.NEAREST, ctx.NEAREST)
+        for tex in (cells, leaf_lo, leaf_size):
+            tex.filter = (ctx.NEAREST, ctx.NEAREST)
         return cls(grid, cells, leaf_lo, leaf_size, leaves, refs, vertices, normals)
 
     def textures(self) -> dict:

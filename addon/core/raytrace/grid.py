@@ -99,13 +99,10 @@ class Grid:
         """Per leaf: (lo (L, 3), size (L, 3), top cell (L,) flat index)."""
         top = np.flatnonzero(self.leaf_dims[..., 0].reshape(-1) > 0)
         dims = self.leaf_dims.reshape(-1, 3)[top]
-        per = dims.prod(axis=1)
-        owner = np.repeat(top, per)
-        local = np.arange(int(per.sum())) - np.repeat(np.cumsum(per) - per, per)
-        d = dims[np.repeat(np.arange(top.size), per)]
-        coords = np.stack([local % d[:, 0], (local // d[:, 0]) % d[:, 1], local // (d[:, 0] * d[:, 1])], axis=1)
+        which, local = expand_ranges(dims.prod(axis=1))
+        owner = top[which]
         size = self.leaf_size.reshape(-1, 3)[owner]
-        return self.leaf_lo.reshape(-1, 3)[owner] + coords * size, size, owner
+        return self.leaf_lo.reshape(-1, 3)[owner] + cell_of(local, dims[which]) * size, size, owner
 
     def statistics(self) -> dict:
         top_cells = int(np.prod(self.dims))
@@ -209,13 +206,13 @@ def build(triangles: Triangles, density: float = DEFAULT_DENSITY, memory_limit_m
     tri_of_top, top_id, top_xyz = tri_of_top[~large], top_id[~large], top_xyz[~large]
     del large
     held = np.bincount(top_id, minlength=top_cells)
-    occupied = np.flatnonzero(held)
+    with_leaves = np.flatnonzero(held)  # top cells holding small triangles: those get leaf grids
 
     # Each top cell's leaf grid fits the box of what it holds (each triangle's box
     # clipped to the top cell), so a small dense model gets cells of its own size.
-    starts = np.cumsum(held)[occupied] - held[occupied]
+    starts = np.cumsum(held)[with_leaves] - held[with_leaves]
     box_lo, box_hi = np.zeros((0, 3)), np.zeros((0, 3))
-    if occupied.size:
+    if with_leaves.size:
         box_lo = np.minimum.reduceat(np.maximum(v_min[tri_of_top], lo + top_xyz * cell), starts, axis=0)
         box_hi = np.maximum.reduceat(np.minimum(v_max[tri_of_top], lo + (top_xyz + 1) * cell), starts, axis=0)
     box_lo, box_hi = box_lo - top_slack, box_hi + top_slack
@@ -223,15 +220,15 @@ def build(triangles: Triangles, density: float = DEFAULT_DENSITY, memory_limit_m
     # triangles' size multiply references without shortening the lists a ray tests.
     size = v_max - v_min
     extent = np.maximum(np.maximum(size[:, 0], size[:, 1]), size[:, 2])[tri_of_top]
-    typical = np.add.reduceat(extent, starts) / held[occupied] if occupied.size else np.zeros(0)
-    leaf_size, leaf_res = resolutions(box_hi - box_lo, held[occupied], density, MAX_LEAF_CELLS_PER_AXIS,
+    typical = np.add.reduceat(extent, starts) / held[with_leaves] if with_leaves.size else np.zeros(0)
+    leaf_size, leaf_res = resolutions(box_hi - box_lo, held[with_leaves], density, MAX_LEAF_CELLS_PER_AXIS,
                                       LEAF_SIDE_PER_TRIANGLE * typical)
     per_top = leaf_res.prod(axis=1)
     first_leaf = np.cumsum(per_top) - per_top
     leaves = int(per_top.sum())
 
     # Leaf level: each (triangle, top cell) pair against that cell's leaves.
-    slot = np.repeat(np.arange(occupied.size), held[occupied])  # the occupied top cell of each top pair
+    slot = np.repeat(np.arange(with_leaves.size), held[with_leaves])  # the leaf-grid top cell of each top pair
     top_pairs = slot.size
     leaf_slack = (magnitude_slack + 1e-4 * leaf_size)[slot]
     pair_of_leaf, leaf_xyz, candidates = overlapping_cells(
@@ -251,7 +248,7 @@ def build(triangles: Triangles, density: float = DEFAULT_DENSITY, memory_limit_m
 
     def per_top_cell(values, width, dtype):
         out = np.zeros((top_cells, width), dtype)
-        out[occupied] = values.reshape(occupied.size, width)
+        out[with_leaves] = values.reshape(with_leaves.size, width)
         return out.reshape(nz, ny, nx, width)
 
     shape = (nz, ny, nx)
@@ -259,6 +256,21 @@ def build(triangles: Triangles, density: float = DEFAULT_DENSITY, memory_limit_m
                 per_top_cell(leaf_res, 3, np.int32), per_top_cell(box_lo, 3, np.float64),
                 per_top_cell(leaf_size, 3, np.float64), large_first.astype(np.uint32).reshape(shape),
                 large_count.astype(np.uint32).reshape(shape), ref_first, ref_count, references, triangles, candidates)
+
+
+def expand_ranges(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For ranges of ``counts`` laid end to end: each element's range, and its index
+    within that range."""
+    owner = np.repeat(np.arange(counts.size, dtype=np.int64), counts)
+    local = np.arange(owner.size, dtype=np.int64) - np.repeat(np.cumsum(counts) - counts, counts)
+    return owner, local
+
+
+def cell_of(local: np.ndarray, dims: np.ndarray) -> np.ndarray:
+    """Cell coordinates (P, 3) of flat indices ``local`` in grids of ``dims`` (P, 3),
+    x fastest, then y, then z (the shaders' order)."""
+    sx, sy = dims[:, 0], dims[:, 1]
+    return np.stack([local % sx, (local // sx) % sy, local // (sx * sy)], axis=1)
 
 
 def overlapping_cells(v32, v_min, v_max, tri, origin, cell, dims, slack, check_memory):
@@ -286,14 +298,9 @@ def overlapping_cells(v32, v_min, v_max, tri, origin, cell, dims, slack, check_m
     count = span.prod(axis=1, dtype=np.int64)
     pairs = int(count.sum())
     check_memory(pairs)
-    item = np.repeat(np.arange(tri.size, dtype=np.int64), count)
-    local = (np.arange(pairs, dtype=np.int64) - np.repeat(np.cumsum(count) - count, count)).astype(np.int32)
-    sx, sy = span[item, 0], span[item, 1]
-    xyz = c0[item]
-    xyz[:, 0] += local % sx
-    xyz[:, 1] += (local // sx) % sy
-    xyz[:, 2] += local // (sx * sy)
-    del local, sx, sy
+    item, local = expand_ranges(count)
+    xyz = c0[item] + cell_of(local.astype(np.int32), span[item])
+    del local
     # A triangle whose box lies within one cell on two axes lies in that column:
     # connected and reaching both ends, it crosses every cell of the column. Within one
     # cell on one axis, it lies in that slab, and only its outline in the other two axes

@@ -59,14 +59,23 @@ uniform ivec3 u_grid_dims;
 #define RAY_VISIBLE_TRANSMISSION 16u
 uint grid_ray_mask = 0xFFFFFFFFu;
 
+// Texel k of item `index` in a texture of rows holding 2^row_bits items of `per` texels
+// each (addon/core/raytrace/gpu.py lays the data textures out so).
+ivec2 row_texel(uint index, int row_bits, int per, int k) {
+    return ivec2(int(index & ((1u << row_bits) - 1u)) * per + k, int(index >> row_bits));
+}
+
+// Three ints below 1024 in one uint: x | y << 10 | z << 20.
+ivec3 unpack_10_10_10(uint p) {
+    return ivec3(int(p & 1023u), int((p >> 10) & 1023u), int(p >> 20));
+}
+
 vec4 triangle_texel(uint tri, int corner) {
-    ivec2 texel = ivec2(int(tri & ((1u << GRID_TRI_ROW_BITS) - 1u)) * 3 + corner, int(tri >> GRID_TRI_ROW_BITS));
-    return texelFetch(u_tri_vertices, texel, 0);
+    return texelFetch(u_tri_vertices, row_texel(tri, GRID_TRI_ROW_BITS, 3, corner), 0);
 }
 
 uint reference(uint index) {
-    ivec2 texel = ivec2(int(index & ((1u << GRID_REF_ROW_BITS) - 1u)), int(index >> GRID_REF_ROW_BITS));
-    return texelFetch(u_grid_refs, texel, 0).r;
+    return texelFetch(u_grid_refs, row_texel(index, GRID_REF_ROW_BITS, 1, 0), 0).r;
 }
 
 // Watertight ray/triangle intersection (Woop, Benthin & Wald 2013, JCGT 2(1)): the ray
@@ -197,8 +206,7 @@ bool intersect_references(vec3 o, RayShear r, float tmin, bool any_hit, uint fir
 }
 
 uvec2 leaf_references(uint leaf) {
-    ivec2 texel = ivec2(int(leaf & ((1u << GRID_LEAF_ROW_BITS) - 1u)), int(leaf >> GRID_LEAF_ROW_BITS));
-    return texelFetch(u_grid_leaves, texel, 0).rg;
+    return texelFetch(u_grid_leaves, row_texel(leaf, GRID_LEAF_ROW_BITS, 1, 0), 0).rg;
 }
 
 // The intersector: test the current top cell's large triangles, then walk its leaf
@@ -216,11 +224,12 @@ bool grid_intersect_cell(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, G
     // current leaf's exit, and never past the top cell's (a thin leaf grid may reach
     // a little beyond its top cell, into space another top cell answers for).
     float top_exit = cell_exit(g);
-    ivec3 leaf_dims = ivec3(int(top.y & 1023u), int((top.y >> 10) & 1023u), int(top.y >> 20));
+    if (top.y == 0u) return best_tri != 0xFFFFFFFFu && best_t <= top_exit;  // no leaf grid
+    ivec3 leaf_dims = unpack_10_10_10(top.y);
     vec3 leaf_lo = texelFetch(u_grid_leaf_lo, g.cell, 0).xyz;
     vec3 leaf_cell = texelFetch(u_grid_leaf_size, g.cell, 0).xyz;
     GridRay leaf;
-    if (top.y != 0u && dda_enter(o, d, tmin, min(min(top_exit, g.t_end), best_t), leaf_lo, leaf_cell, leaf_dims, leaf)) {
+    if (dda_enter(o, d, tmin, min(min(top_exit, g.t_end), best_t), leaf_lo, leaf_cell, leaf_dims, leaf)) {
         int most = leaf_dims.x + leaf_dims.y + leaf_dims.z + 3;  // a ray crosses at most this many leaves
         for (int i = 0; i < most; i++) {
             uint index = top.x + uint(leaf.cell.x + leaf_dims.x * (leaf.cell.y + leaf_dims.y * leaf.cell.z));

@@ -8,8 +8,7 @@
 uniform sampler2D u_tri_normals;  // corner normals, same layout as u_tri_vertices
 
 vec3 hit_corner_normal(uint tri, int corner) {
-    ivec2 texel = ivec2(int(tri & ((1u << GRID_TRI_ROW_BITS) - 1u)) * 3 + corner, int(tri >> GRID_TRI_ROW_BITS));
-    return texelFetch(u_tri_normals, texel, 0).xyz;
+    return texelFetch(u_tri_normals, row_texel(tri, GRID_TRI_ROW_BITS, 3, corner), 0).xyz;
 }
 
 Surface hit_surface(uint tri, vec2 uv, vec3 d, out bool front) {

@@ -33,7 +33,7 @@ uint pack_cell(ivec3 c) {
 }
 
 ivec3 unpack_cell(uint p) {
-    return ivec3(int(p & 1023u), int((p >> 10) & 1023u), int(p >> 20));
+    return unpack_10_10_10(p);
 }
 
 StagedRay load_ray(ivec2 texel) {
