@@ -10,7 +10,7 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from addon.blender import scenes
+from gi_layers.blender import scenes
 
 
 def planar_uv(mesh, inset: float = 0.02, name: str = "UVMap"):

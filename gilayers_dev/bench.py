@@ -47,14 +47,14 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from addon.blender import oidn, reference, scenes
-from addon.blender.extract import extract
-from addon.core import exr, gl
-from addon.core.errors import GILayersError
-from addon.core.params import PRESET_NAMES
-from addon.core.passes import GRAPH
-from addon.core.preview import write_png
-from addon.core.render import render_layers
+from gi_layers.blender import oidn, reference, scenes
+from gi_layers.blender.extract import extract
+from gi_layers.core import exr, gl
+from gi_layers.core.errors import GILayersError
+from gi_layers.core.params import PRESET_NAMES
+from gi_layers.core.passes import GRAPH
+from gi_layers.core.preview import write_png
+from gi_layers.core.render import render_layers
 
 from . import ROOT
 from .bench_report import PEERS, markdown, plot, publish
@@ -154,11 +154,11 @@ def sources(names: list[str], blends: list[Path]) -> list[Source]:
 
 # The files (relative to the repository; a folder: every file in it) each cache key
 # digests: see ``cycles_key`` and ``rows_key`` for why these.
-SCENE_FILES = ("addon/blender/scenes.py",)  # the scene builders
-REFERENCE_FILES = ("addon/blender/reference.py", "addon/core/exr.py")  # Cycles' settings, the stored format
+SCENE_FILES = ("gi_layers/blender/scenes.py",)  # the scene builders
+REFERENCE_FILES = ("gi_layers/blender/reference.py", "gi_layers/core/exr.py")  # Cycles' settings, the stored format
 REFERENCE_CODE = ("gilayers_dev/bench.py", ("Source", "cached_reference", "cached_peer"))  # renders, stores them
 # Our images (the core, shaders, extraction) and how their errors are measured.
-PIPELINE_FILES = ("addon/core", "addon/shaders", "addon/blender/extract.py", "gilayers_dev/bench.py",
+PIPELINE_FILES = ("gi_layers/core", "gi_layers/shaders", "gi_layers/blender/extract.py", "gilayers_dev/bench.py",
                   "gilayers_dev/compare.py")
 
 

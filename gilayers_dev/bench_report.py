@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from addon.core.errors import GILayersError
+from gi_layers.core.errors import GILayersError
 
 from . import ROOT
 from .figures import error_time_plot, pareto_front

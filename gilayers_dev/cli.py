@@ -1,9 +1,9 @@
 """``scripts/gilayers bench``: the development subcommands the repository's entry adds
-to the product's command line (``addon/cli.py``).
+to the product's command line (``gi_layers/cli.py``).
 
 ``COMMANDS`` maps a subcommand's name to its help, a function adding its options to
 its parser, and a function running it; ``scripts/gilayers.py`` hands it to
-``addon.cli.main``. The installed extension has no such entry: there ``bench`` is
+``gi_layers.cli.main``. The installed extension has no such entry: there ``bench`` is
 refused with one line naming where it runs.
 """
 
@@ -12,8 +12,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from addon.cli import _resolution
-from addon.core import gl
+from gi_layers.cli import _resolution
+from gi_layers.core import gl
 
 
 def bench_options(p: argparse.ArgumentParser) -> None:

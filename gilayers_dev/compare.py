@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from addon.core.passes.gbuffer import BACKGROUND_DEPTH
+from gi_layers.core.passes.gbuffer import BACKGROUND_DEPTH
 
 COVERED_BELOW = BACKGROUND_DEPTH * 0.5
 

@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from addon.core.exr import _openimageio
+from gi_layers.core.exr import _openimageio
 
 # Distinguishable on white, one per method, in the order methods are met.
 PALETTE = ((0.12, 0.47, 0.71), (1.00, 0.50, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),

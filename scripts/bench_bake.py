@@ -87,9 +87,9 @@ def main() -> int:
 
     import bpy
 
-    from addon.blender import bake, oidn
+    from gi_layers.blender import bake, oidn
     from gilayers_dev import bake_scenes
-    from addon.core import gl
+    from gi_layers.core import gl
 
     if not oidn.available():  # its probe is a render of its own: never inside a timing
         raise SystemExit("this Blender's Denoise node does not denoise: the Cycles + OIDN peer cannot run")

@@ -36,7 +36,7 @@ if ROOT not in sys.path:
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
-from addon.blender import extract, scenes  # noqa: E402
+from gi_layers.blender import extract, scenes  # noqa: E402
 
 
 def median_ms(fn, repeat: int) -> float:

@@ -21,11 +21,11 @@ if ROOT not in sys.path:
 
 import bpy  # noqa: E402
 
-from addon.blender import reference, scenes  # noqa: E402
-from addon.blender.extract import extract  # noqa: E402
-from addon.core import gl  # noqa: E402
+from gi_layers.blender import reference, scenes  # noqa: E402
+from gi_layers.blender.extract import extract  # noqa: E402
+from gi_layers.core import gl  # noqa: E402
 from gilayers_dev.compare import gbuffer_agreement  # noqa: E402
-from addon.core.render import render_layers  # noqa: E402
+from gi_layers.core.render import render_layers  # noqa: E402
 
 
 def measure(name: str, resolution, repeat: int) -> dict:

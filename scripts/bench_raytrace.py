@@ -40,11 +40,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from addon.core import gl  # noqa: E402
-from addon.core.raytrace import grid as grid_build  # noqa: E402
-from addon.core.raytrace.gpu import GridTextures, trace_rays  # noqa: E402
-from addon.core.raytrace.staged import trace_staged  # noqa: E402
-from addon.core.raytrace.triangles import Triangles  # noqa: E402
+from gi_layers.core import gl  # noqa: E402
+from gi_layers.core.raytrace import grid as grid_build  # noqa: E402
+from gi_layers.core.raytrace.gpu import GridTextures, trace_rays  # noqa: E402
+from gi_layers.core.raytrace.staged import trace_staged  # noqa: E402
+from gi_layers.core.raytrace.triangles import Triangles  # noqa: E402
 
 WIDTH, HEIGHT = 1920, 1080
 AO_DISTANCE = 1.0  # terrain is 200 units across: a short, AO-like range

@@ -1,11 +1,11 @@
 """Build the installable GI Layers extension zip (run it through scripts/build-extension).
 
 The zip is what Blender's "Install from Disk" takes: ``blender_manifest.toml`` at the
-root, the ``addon/`` package's files named by ``PACKAGE_ALLOWLIST`` beside it (its
+root, the ``gi_layers/`` package's files named by ``PACKAGE_ALLOWLIST`` beside it (its
 modules and shaders: no tests, caches, build outputs or development tools, which live
 in ``gilayers_dev/``), and ``wheels/`` with moderngl and glcontext for each platform
 and Python version listed in ``requirements/extension-wheels.txt``. numpy is not bundled (Blender ships it), and
-OpenImageIO neither: Blender's own copy is used, or ``addon/core/openexr.py`` where it
+OpenImageIO neither: Blender's own copy is used, or ``gi_layers/core/openexr.py`` where it
 is missing.
 
 Wheels are downloaded once with pip into ``build/wheels/`` and every file is checked
@@ -33,7 +33,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 PINS = ROOT / "requirements" / "extension-wheels.txt"
 MANIFEST = ROOT / "blender_manifest.toml"
-PACKAGE = ROOT / "addon"
+PACKAGE = ROOT / "gi_layers"
 WHEEL_CACHE = ROOT / "build" / "wheels"
 # What of the package goes into the zip, and all the zip may hold of it: a file (None),
 # or a folder with the suffixes its files (at any depth) may have. Anything else in the

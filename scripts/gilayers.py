@@ -7,7 +7,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from addon import cli  # noqa: E402
+from gi_layers import cli  # noqa: E402
 from gilayers_dev.cli import COMMANDS  # noqa: E402  (bench: a development tool, from the repository only)
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 
 Why: a preset is a claim that its settings are the best error for their time. As
 XeGTAO tunes its settings by mean squared error against ray-traced ground truth, this
-searches each method's parameters (their ranges from ``addon/core/params.py``) at a
+searches each method's parameters (their ranges from ``gi_layers/core/params.py``) at a
 modest resolution against the bench's cached high-sample Cycles references
 (``gilayers_dev/bench.py``), and records what it found.
 
@@ -35,7 +35,7 @@ Search, per method:
    fast this machine is.
 
 Writes ``docs/measurements/tuning.json`` (every evaluation, the fronts, the tiers) and
-``tuning.md``; the presets in ``addon/core/passes/*.py`` are set from it (a test checks
+``tuning.md``; the presets in ``gi_layers/core/passes/*.py`` are set from it (a test checks
 that they match).
 
     source scripts/lib/env.sh && ensure_venv 5.3 && $VENV/bin/python scripts/tune_ao.py \\
@@ -57,14 +57,14 @@ if str(ROOT) not in sys.path:
 
 import bpy  # noqa: E402,F401  (the bench's scenes and Cycles need it)
 
-from addon.blender import scenes  # noqa: E402
-from addon.blender.extract import extract  # noqa: E402
+from gi_layers.blender import scenes  # noqa: E402
+from gi_layers.blender.extract import extract  # noqa: E402
 import numpy as np  # noqa: E402
 
-from addon.core.camera import Camera  # noqa: E402
-from addon.core.passes import GRAPH  # noqa: E402
-from addon.core.render import render_layers  # noqa: E402
-from addon.core.scene import SceneArrays  # noqa: E402
+from gi_layers.core.camera import Camera  # noqa: E402
+from gi_layers.core.passes import GRAPH  # noqa: E402
+from gi_layers.core.render import render_layers  # noqa: E402
+from gi_layers.core.scene import SceneArrays  # noqa: E402
 from gilayers_dev import bench  # noqa: E402
 from gilayers_dev.bench_report import machine_line  # noqa: E402
 from gilayers_dev.compare import ao_errors  # noqa: E402

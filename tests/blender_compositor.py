@@ -8,7 +8,7 @@ import os
 
 import bpy
 
-from addon.blender import scenes
+from gi_layers.blender import scenes
 
 
 def compositor_tree(scene):

@@ -3,7 +3,7 @@
 Run by tests/test_extension.py as ``python tests/extension_probe.py ZIP REPO_DIR OUT.json``
 in its own process, with ``BLENDER_USER_RESOURCES`` pointing at a temporary folder: a
 clean user configuration, and none of the classes the rest of the test suite
-registers from the repository's ``addon`` package. The probe installs the zip with
+registers from the repository's ``gi_layers`` package. The probe installs the zip with
 ``bpy.ops.extensions.package_install_files`` into a user repository at REPO_DIR, then
 enables, uses (extraction and a depth render, which registers a render engine and
 makes a GL context), disables, and does all that a second time. It records Blender's

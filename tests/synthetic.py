@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from addon.core.camera import Camera
-from addon.core.scene import SceneArrays, build_mesh
+from gi_layers.core.camera import Camera
+from gi_layers.core.scene import SceneArrays, build_mesh
 
 
 def quad(size=1.0, normal=(0.0, 0.0, 1.0)):

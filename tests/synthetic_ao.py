@@ -12,12 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from addon.core.camera import Camera
-from addon.core.graph import Frame
-from addon.core.passes import GRAPH
-from addon.core.passes.gbuffer import read_texture
-from addon.core.scene import SceneArrays, build_mesh
-from addon.core import gl
+from gi_layers.core.camera import Camera
+from gi_layers.core.graph import Frame
+from gi_layers.core.passes import GRAPH
+from gi_layers.core.passes.gbuffer import read_texture
+from gi_layers.core.scene import SceneArrays, build_mesh
+from gi_layers.core import gl
 from synthetic import planar_quad, rotation_x, translation
 
 
@@ -195,7 +195,7 @@ def hbao_model(quads, camera: Camera, pixel, radius, steps=None, directions=256,
 
 def render_raw(scene: SceneArrays, layer: str, settings: dict | None = None):
     """(raw AO texture before blur/upsampling, final layer) of one AO pass."""
-    from addon.core.params import validate
+    from gi_layers.core.params import validate
 
     frame = Frame(scene=scene, settings=validate(settings or {}, GRAPH.passes))
     with gl.current():

@@ -15,8 +15,8 @@ finite wall, without that closed form; the tests check the two agree.
 
 import numpy as np
 
-from addon.core.camera import Camera
-from addon.core.scene import SceneArrays
+from gi_layers.core.camera import Camera
+from gi_layers.core.scene import SceneArrays
 from synthetic import planar_quad
 
 

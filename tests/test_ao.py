@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from addon.core import gl
-from addon.core.graph import Frame
-from addon.core.passes import GRAPH
-from addon.core.passes.ao_common import RESOLUTIONS, finish_ao, gbuffer_at
-from addon.core.passes.gbuffer import GBufferPass
-from addon.core.render import render_layers
+from gi_layers.core import gl
+from gi_layers.core.graph import Frame
+from gi_layers.core.passes import GRAPH
+from gi_layers.core.passes.ao_common import RESOLUTIONS, finish_ao, gbuffer_at
+from gi_layers.core.passes.gbuffer import GBufferPass
+from gi_layers.core.render import render_layers
 from synthetic import box, quad, rotation_x, scene_of, step_edge, translation
 
 AO_LAYERS = [name for name in GRAPH.layer_specs if name.startswith("ao_")]

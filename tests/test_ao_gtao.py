@@ -9,9 +9,9 @@ visibility, and it already is close at 3 slices x 8 steps.
 import numpy as np
 import pytest
 
-from addon.core.camera import Camera
-from addon.core.render import render_layers
-from addon.core.scene import SceneArrays
+from gi_layers.core.camera import Camera
+from gi_layers.core.render import render_layers
+from gi_layers.core.scene import SceneArrays
 from synthetic import quad, rotation_x, scale, scene_of, translation
 from synthetic import aligned_box, planar_quad
 from synthetic_gtao import (

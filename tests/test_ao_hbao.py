@@ -11,9 +11,9 @@ import itertools
 import numpy as np
 import pytest
 
-from addon.core.passes.hbao import HBAOPass
-from addon.core.params import resolve
-from addon.core.render import render_layers
+from gi_layers.core.passes.hbao import HBAOPass
+from gi_layers.core.params import resolve
+from gi_layers.core.render import render_layers
 from synthetic import quad, rotation_x, scene_of, translation
 from synthetic_ao import Corner, hbao_model, render_raw, uv_sphere
 

@@ -17,12 +17,12 @@ With D = ours - Cycles per pixel:
 import numpy as np
 import pytest
 
-from addon.blender import reference, scenes
-from addon.blender.extract import extract
+from gi_layers.blender import reference, scenes
+from gi_layers.blender.extract import extract
 from gilayers_dev.compare import dilate, silhouettes
-from addon.core.errors import GILayersError
-from addon.core.render import render_layers
-from addon.core.scene import build_mesh
+from gi_layers.core.errors import GILayersError
+from gi_layers.core.render import render_layers
+from gi_layers.core.scene import build_mesh
 import ztest
 from synthetic import box, quad, rotation_x, scene_of, translation
 

@@ -8,9 +8,9 @@ shader must reproduce it up to depth-buffer quantisation at the wall's edge.
 
 import numpy as np
 
-from addon.core.passes.ssao import hemisphere_kernel
-from addon.core.render import render_layers
-from addon.core.scene import build_mesh
+from gi_layers.core.passes.ssao import hemisphere_kernel
+from gi_layers.core.render import render_layers
+from gi_layers.core.scene import build_mesh
 from synthetic import rotation_x, scene_of, translation
 
 RADIUS = 0.5

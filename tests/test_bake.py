@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from addon.core import bake as core_bake
-from addon.core.bake import BakeError
-from addon.core.scene import SceneArrays, build_mesh
+from gi_layers.core import bake as core_bake
+from gi_layers.core.bake import BakeError
+from gi_layers.core.scene import SceneArrays, build_mesh
 from tests import ztest
 from tests.synthetic import planar_quad
 
@@ -266,7 +266,7 @@ def test_corner_values_keep_sharp_creases_apart():
 def cycles_cached(builder, name, size, samples, margin=0, margin_type="EXTEND", **kwargs):
     import bpy
 
-    from addon.blender import bake
+    from gi_layers.blender import bake
 
     CACHE.mkdir(parents=True, exist_ok=True)
     tag = "_".join(f"{k}{v}" for k, v in sorted(kwargs.items())).replace(" ", "")
@@ -304,7 +304,7 @@ CASES = {
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_uv_bake_matches_cycles(case):
-    from addon.blender import bake
+    from gi_layers.blender import bake
     from gilayers_dev import bake_scenes
 
     builder_name, kwargs = CASES[case]
@@ -321,7 +321,7 @@ def test_uv_bake_matches_cycles(case):
     # Outliers sit where AO jumps inside a texel (an object crossing the ground, a
     # contact edge) and on the border texels of islands a few texels wide, where
     # which point of the face Cycles samples for a texel whose centre lies outside it
-    # is reproduced only approximately (see bake_locate.frag).
+    # is reproduced only approximately (see bake/locate.frag).
     # Blender 4.5 (to 5.1) spreads a texel's samples over half a texel (RASTER_RULES); with a
     # whole-texel footprint 1.5% of the scan's texels were beyond 4.5 sigma of its bake.
     limit = 0.05 if case == "small_islands" else 0.005
@@ -337,7 +337,7 @@ def test_uv_bake_matches_cycles(case):
 
 
 def test_margins_fill_like_cycles():
-    from addon.blender import bake
+    from gi_layers.blender import bake
     from gilayers_dev import bake_scenes
 
     for margin_type, tolerance in (("EXTEND", 0.03), ("ADJACENT_FACES", 0.05)):
@@ -352,7 +352,7 @@ def test_margins_fill_like_cycles():
 
 
 def test_a_world_offset_of_1e5_bakes_as_at_the_origin():
-    from addon.blender import bake
+    from gi_layers.blender import bake
     from gilayers_dev import bake_scenes
 
     bake_scenes.occluders()
@@ -365,7 +365,7 @@ def test_a_world_offset_of_1e5_bakes_as_at_the_origin():
 
 
 def test_blender_side_errors_are_clear():
-    from addon.blender import bake
+    from gi_layers.blender import bake
     from gilayers_dev import bake_scenes
 
     bake_scenes.without_uv()
@@ -383,7 +383,7 @@ def test_blender_side_errors_are_clear():
 def test_image_datablock_and_colour_attribute():
     import bpy
 
-    from addon.blender import bake
+    from gi_layers.blender import bake
 
     from gilayers_dev import bake_scenes
 
@@ -412,7 +412,7 @@ def test_cli_bakes_images_and_vertices(tmp_path):
     import bpy
 
     from gilayers_dev import bake_scenes
-    from addon.core import exr
+    from gi_layers.core import exr
 
     bake_scenes.occluders()
     blend = tmp_path / "occluders.blend"
@@ -556,7 +556,7 @@ def test_a_smart_uv_layout_bakes_with_a_warning_and_matches_cycles():
     # 34 of 71,811 texels at 512^2). Those texels bake, each from the last face, as
     # Cycles' bake does, with a warning; the whole bake, and the shared texels alone,
     # agree with Cycles' within the noise.
-    from addon.blender import bake
+    from gi_layers.blender import bake
     from gilayers_dev import bake_scenes
 
     size, samples = 512, 16
@@ -587,7 +587,7 @@ def test_a_smart_uv_layout_bakes_with_a_warning_and_matches_cycles():
 
 def test_stacked_uvs_are_refused_over_the_limit_and_baked_from_the_last_face_when_allowed():
     # Half a Suzanne unwrapped, mirrored onto the same UVs: every texel is shared.
-    from addon.blender import bake
+    from gi_layers.blender import bake
     from gilayers_dev import bake_scenes
 
     scene, name = bake_scenes.smart_uv(levels=1, mirrored=True)
@@ -608,7 +608,7 @@ def test_the_bake_operator_warns_of_shared_texels_and_refuses_stacked_uvs(capfd)
 
     import bpy
 
-    import addon
+    import gi_layers
     from gilayers_dev import bake_scenes
 
     def bake_selected(name, size, allow_overlap=False):
@@ -619,7 +619,7 @@ def test_the_bake_operator_warns_of_shared_texels_and_refuses_stacked_uvs(capfd)
         settings.size, settings.samples, settings.margin, settings.allow_overlap = size, 1, 0, allow_overlap
         return bpy.ops.gi_layers.bake_ao()
 
-    addon.register()
+    gi_layers.register()
     try:
         bake_scenes.smart_uv(levels=2)
         capfd.readouterr()
@@ -634,7 +634,7 @@ def test_the_bake_operator_warns_of_shared_texels_and_refuses_stacked_uvs(capfd)
         assert bake_selected("Suzanne", 128, allow_overlap=True) == {"FINISHED"}
         assert "Warning: " in capfd.readouterr().out
     finally:
-        addon.unregister()
+        gi_layers.unregister()
 
 
 def test_cli_bakes_shared_texels_with_a_warning_and_refuses_stacked_uvs(tmp_path):

@@ -1,4 +1,4 @@
-"""Denoised bakes (``denoise="fast"``, ``addon/core/bake_denoise.py``): closer to a
+"""Denoised bakes (``denoise="fast"``, ``gi_layers/core/bake_denoise.py``): closer to a
 converged bake than the raw one at the same samples, islands never mixed, UV seams
 invisible, margins filled from the denoised texels, vertex bakes smoothed on the mesh.
 
@@ -12,10 +12,10 @@ import json
 import numpy as np
 import pytest
 
-from addon.core import bake as core_bake
-from addon.core import bake_denoise
-from addon.core.bake import BakeError
-from addon.core.scene import build_mesh
+from gi_layers.core import bake as core_bake
+from gi_layers.core import bake_denoise
+from gi_layers.core.bake import BakeError
+from gi_layers.core.scene import build_mesh
 from tests.synthetic import planar_quad
 from tests.test_bake import gilayers, grid_floor, scene_with
 
@@ -175,7 +175,7 @@ def test_margins_are_filled_from_the_denoised_texels_as_their_type_prescribes():
     # Adjacent faces: the margin beside the left island's seam edge (u = 0.45) copies the
     # right island's denoised texel where the unfolded margin point lies: texel (i, j)
     # maps to (floor(1.4 * 128 - i - 0.5), 127 - j). The margin unfolds into the one face
-    # across the edge (bake_locate.frag), the upper-left triangle of the right island's
+    # across the edge (bake/locate.frag), the upper-left triangle of the right island's
     # quad, which the map leaves for the rows within i's distance above a quad's lower edge.
     floor, uv = seam_floor()
     scene = wall_scene(floor)
@@ -240,7 +240,7 @@ def test_bad_denoise_settings_are_refused_in_one_line():
 def test_the_cli_and_the_operator_denoise_bakes(tmp_path, monkeypatch):
     import bpy
 
-    import addon
+    import gi_layers
     from gilayers_dev import bake_scenes
 
     bake_scenes.occluders()
@@ -270,7 +270,7 @@ def test_the_cli_and_the_operator_denoise_bakes(tmp_path, monkeypatch):
         return (yield from original(self))
 
     monkeypatch.setattr(bake_denoise.UVDenoiser, "run", counted)
-    addon.register()
+    gi_layers.register()
     try:
         for ob in bpy.context.view_layer.objects:
             ob.select_set(ob.name == "Cube")
@@ -280,7 +280,7 @@ def test_the_cli_and_the_operator_denoise_bakes(tmp_path, monkeypatch):
         assert bpy.ops.gi_layers.bake_ao() == {"FINISHED"}
         assert runs == [3] and "Cube_AO" in bpy.data.images
     finally:
-        addon.unregister()
+        gi_layers.unregister()
 
 
 def test_a_layout_of_thousands_of_tiny_islands_is_refused_in_one_line():

@@ -13,10 +13,10 @@ import sys
 
 import numpy as np
 
-from addon.core import exr
+from gi_layers.core import exr
 from gilayers_dev.figures import error_time_plot, labelled_grid, pareto_front
-from addon.core.params import PRESET_NAMES
-from addon.core.passes import GRAPH
+from gi_layers.core.params import PRESET_NAMES
+from gi_layers.core.passes import GRAPH
 
 ENTRY = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "scripts", "gilayers.py")
 
@@ -104,7 +104,7 @@ def _repository_copy(tmp_path):
 
     root = tmp_path / "repo"
     repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    for package in ("addon", "gilayers_dev"):
+    for package in ("gi_layers", "gilayers_dev"):
         shutil.copytree(os.path.join(repo, package), root / package, ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy(os.path.join(repo, "README.md"), root / "README.md")
     return root
@@ -147,14 +147,14 @@ def test_cycles_images_are_rendered_again_for_another_blender_or_a_changed_scene
     assert rendered() == 3  # the reference's two seeds and the peer
     assert rendered() == 0
     _append(root / "README.md")
-    _append(root / "addon" / "shaders" / "rt_ao.frag", "\n// changed\n")
+    _append(root / "gi_layers" / "shaders" / "raytrace/ao.frag", "\n// changed\n")
     assert rendered() == 0  # our shaders do not change Cycles' pixels
     real = bench.blender_build()
     monkeypatch.setattr(bench, "blender_build", lambda: "4.5.15 LTS 0123456789ab")
     assert rendered() == 3
     monkeypatch.setattr(bench, "blender_build", lambda: real)
     assert rendered() == 0
-    _append(root / "addon" / "blender" / "scenes.py")
+    _append(root / "gi_layers" / "blender" / "scenes.py")
     assert rendered() == 3
 
 
@@ -179,12 +179,12 @@ def test_cache_keys_change_with_what_changes_their_numbers_and_nothing_else(tmp_
     # (file, does it change Cycles' images, does it change the measured rows)
     for rel, text, cycles_change in (
             ("README.md", "\nchanged\n", False),
-            ("addon/shaders/rt_ao.frag", "\n// changed\n", False),
+            ("gi_layers/shaders/raytrace/ao.frag", "\n// changed\n", False),
             ("gilayers_dev/compare.py", "\n# changed\n", False),
-            ("addon/blender/extract.py", "\n# changed\n", False),
+            ("gi_layers/blender/extract.py", "\n# changed\n", False),
             ("gilayers_dev/bench.py", "\n\ndef tables_footnote():\n    return 1\n", False),
-            ("addon/blender/reference.py", "\n# changed\n", True),
-            ("addon/blender/scenes.py", "\n# changed\n", True)):
+            ("gi_layers/blender/reference.py", "\n# changed\n", True),
+            ("gi_layers/blender/scenes.py", "\n# changed\n", True)):
         path = root / rel
         before = path.read_text()
         _append(path, text)

@@ -7,22 +7,22 @@ import bpy
 import numpy as np
 import pytest
 
-import addon
+import gi_layers
 import render_mode_scene
-from addon.blender import api, extract, oidn, properties, reference, render_integration, scenes, ui
-from addon.core import exr
-from addon.core.errors import GILayersError
-from addon.core.params import validate
-from addon.core.passes import GRAPH
+from gi_layers.blender import api, extract, oidn, properties, reference, render_integration, scenes, ui
+from gi_layers.core import exr
+from gi_layers.core.errors import GILayersError
+from gi_layers.core.params import validate
+from gi_layers.core.passes import GRAPH
 from blender_compositor import file_output
 from depth_match import assert_same_depth
 
 
 @pytest.fixture
 def registered():
-    addon.register()
+    gi_layers.register()
     yield
-    addon.unregister()
+    gi_layers.unregister()
 
 
 def _scene(tmp_path, frames=(1, 3)):
@@ -50,11 +50,11 @@ def test_register_unregister_leaves_nothing_and_registers_again():
     events = ("render_pre", "render_complete", "render_cancel")
     counts = {e: len(getattr(bpy.app.handlers, e)) for e in events}
     for _ in range(2):
-        addon.register()
+        gi_layers.register()
         assert hasattr(bpy.types.ViewLayer, "gi_layers")
         assert ui.VIEWLAYER_PT_gi_layers.is_registered and hasattr(bpy.ops.gi_layers, "render")
         assert {e: len(getattr(bpy.app.handlers, e)) for e in events} == {e: n + 1 for e, n in counts.items()}
-        addon.unregister()
+        gi_layers.unregister()
         assert not hasattr(bpy.types.ViewLayer, "gi_layers")
         assert not ui.VIEWLAYER_PT_gi_layers.is_registered
         assert {e: len(getattr(bpy.app.handlers, e)) for e in events} == counts

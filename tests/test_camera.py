@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from addon.core.camera import Camera, PixelWindow, orthonormal_frame
-from addon.core.errors import SceneError
+from gi_layers.core.camera import Camera, PixelWindow, orthonormal_frame
+from gi_layers.core.errors import SceneError
 
 
 def test_horizontal_fit_half_width_is_sensor_over_twice_the_lens():

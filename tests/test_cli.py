@@ -12,11 +12,11 @@ import bpy
 import numpy as np
 import pytest
 
-from addon import cli
-from addon.blender import scenes
-from addon.core import exr, gl
-from addon.core.errors import GLContextError
-from addon.core.passes import GRAPH
+from gi_layers import cli
+from gi_layers.blender import scenes
+from gi_layers.core import exr, gl
+from gi_layers.core.errors import GLContextError
+from gi_layers.core.passes import GRAPH
 
 ROOT = Path(__file__).resolve().parent.parent
 ENTRY = str(ROOT / "scripts" / "gilayers.py")
@@ -251,7 +251,7 @@ def test_no_gl_context_is_refused_before_the_scene_is_loaded(tmp_path, command):
 
 
 def test_the_installed_cli_refuses_the_development_bench_in_one_line(capsys):
-    # addon.cli alone is what the extension ships; scripts/gilayers.py adds gilayers_dev's bench.
+    # gi_layers.cli alone is what the extension ships; scripts/gilayers.py adds gilayers_dev's bench.
     assert cli.main(["bench", "--scenes", "corner_room"]) == 2
     out, err = capsys.readouterr()
     assert out == "" and len(err.splitlines()) == 1, err

@@ -4,11 +4,11 @@
 import bpy
 import numpy as np
 
-from addon.blender import scenes
+from gi_layers.blender import scenes
 from blender_compositor import composite_image_socket
-from addon.blender.extract import extract
-from addon.core import exr
-from addon.core.render import render_layers
+from gi_layers.blender.extract import extract
+from gi_layers.core import exr
+from gi_layers.core.render import render_layers
 
 
 def test_image_node_shows_layers_as_sockets_and_passes_values_through(tmp_path):

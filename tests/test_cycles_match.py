@@ -20,10 +20,10 @@ the low-poly spheres here), which our normal layer, the interpolated normal, doe
 import numpy as np
 import pytest
 
-from addon.blender import reference, scenes
-from addon.blender.extract import extract
+from gi_layers.blender import reference, scenes
+from gi_layers.blender.extract import extract
 from gilayers_dev.compare import COVERED_BELOW, gbuffer_agreement, silhouettes
-from addon.core.render import render_layers
+from gi_layers.core.render import render_layers
 
 SCENES = {  # name -> resolution override (None: the scene's own)
     "persp": None,

@@ -9,7 +9,7 @@ depth step or between two objects, bias on a noisy ramp within what the method a
 import numpy as np
 import pytest
 
-from addon.core import denoise, gl
+from gi_layers.core import denoise, gl
 
 SIGMA_PLANE, SIGMA_NORMAL = 1.0, 128.0  # edge_stops.glsl
 KERNEL = (3 / 8, 1 / 4, 1 / 16)  # the B3 spline, atrous.frag
@@ -243,7 +243,7 @@ def test_stretch_limit_keeps_islands_apart():
 
 
 def test_the_quality_mode_says_what_it_needs_without_a_host(monkeypatch):
-    from addon.core.errors import GILayersError
+    from gi_layers.core.errors import GILayersError
 
     monkeypatch.setattr(denoise, "QUALITY_DENOISER", None)
     with pytest.raises(GILayersError, match="Open Image Denoise"):

@@ -8,13 +8,13 @@ import sys
 import numpy as np
 import pytest
 
-from addon.core import exr
-from addon.core.camera import Camera
-from addon.core.errors import GILayersError
-from addon.core.passes import GRAPH
-from addon.core.passes.depth_darkening import MAX_SIGMA, darken_colour, gaussian_weights
-from addon.core.preview import write_png
-from addon.core.render import render_layers
+from gi_layers.core import exr
+from gi_layers.core.camera import Camera
+from gi_layers.core.errors import GILayersError
+from gi_layers.core.passes import GRAPH
+from gi_layers.core.passes.depth_darkening import MAX_SIGMA, darken_colour, gaussian_weights
+from gi_layers.core.preview import write_png
+from gi_layers.core.render import render_layers
 from synthetic import box, quad, rectangle, rotation_x, scene_of, step_edge, translation
 
 FLOAT_NOISE = 1e-4

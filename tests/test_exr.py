@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from addon.core import exr
-from addon.core.errors import GILayersError, OutputError
+from gi_layers.core import exr
+from gi_layers.core.errors import GILayersError, OutputError
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -72,7 +72,7 @@ def test_the_zip_passes_blenders_validator_and_holds_only_the_package(built):
     with zipfile.ZipFile(built) as zf:
         names = set(zf.namelist())
         manifest = zf.read("blender_manifest.toml").decode()
-    package = {p.relative_to(ROOT / "addon").as_posix() for p in (ROOT / "addon").rglob("*")
+    package = {p.relative_to(ROOT / "gi_layers").as_posix() for p in (ROOT / "gi_layers").rglob("*")
                if p.is_file() and "__pycache__" not in p.parts and p.suffix != ".pyc"}
     wheels = {n for n in names if n.startswith("wheels/")}
     assert names == package | wheels | {"blender_manifest.toml"}
@@ -121,7 +121,7 @@ def test_the_zip_takes_only_the_allowlisted_parts_of_the_package():
         "__init__.py": None, "cli.py": None, "blender": (".py",), "core": (".py",),
         "shaders": (".glsl", ".vert", ".frag")}
     files = build_extension.package_files()
-    assert {"__init__.py", "cli.py", "core/render.py", "blender/extract.py", "shaders/fullscreen.vert"} <= set(files)
+    assert {"__init__.py", "cli.py", "core/render.py", "blender/extract.py", "shaders/common/fullscreen.vert"} <= set(files)
     assert all(f in ("__init__.py", "cli.py") or f.split("/")[0] in ("blender", "core", "shaders") for f in files)
     for name in ("blender/bench.py", "core/figures.py", "core/compare.py"):  # moved out to gilayers_dev/
         assert name not in files

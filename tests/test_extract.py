@@ -6,11 +6,11 @@ import bpy
 import numpy as np
 import pytest
 
-from addon.blender import scenes
-from addon.blender.extract import extract
-from addon.core.errors import SceneError
-from addon.core.render import render_layers
-from addon.core.scene import VISIBLE_ALL, VISIBLE_CAMERA
+from gi_layers.blender import scenes
+from gi_layers.blender.extract import extract
+from gi_layers.core.errors import SceneError
+from gi_layers.core.render import render_layers
+from gi_layers.core.scene import VISIBLE_ALL, VISIBLE_CAMERA
 
 
 def test_render_settings_of_modifiers_are_used_not_viewport_ones():

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from addon.core.errors import SceneError
-from addon.core.render import render_layers
-from addon.core.scene import build_mesh
+from gi_layers.core.errors import SceneError
+from gi_layers.core.render import render_layers
+from gi_layers.core.scene import build_mesh
 from synthetic import box, quad, rotation_x, scale, scene_of, translation
 
 FLOAT_NOISE = 1e-6  # relative; float32 interpolation of view-space depth

@@ -2,9 +2,9 @@
 
 import pytest
 
-from addon.core.errors import GILayersError
-from addon.core.graph import LayerSpec, Pass, PassGraph
-from addon.core.passes import GRAPH
+from gi_layers.core.errors import GILayersError
+from gi_layers.core.graph import LayerSpec, Pass, PassGraph
+from gi_layers.core.passes import GRAPH
 
 
 def test_depth_alone_runs_gbuffer_and_depth_and_skips_normal():

@@ -1,4 +1,4 @@
-"""The repository's layout holds: the core needs no Blender, and the product (``addon/``)
+"""The repository's layout holds: the core needs no Blender, and the product (``gi_layers/``)
 never reaches for the development tools (``gilayers_dev/``), which stay out of the zip
 (``tests/test_extension.py``)."""
 
@@ -16,12 +16,12 @@ IMPORT_ALL_OF_THE_CORE = textwrap.dedent("""
     import sys
 
     sys.path.insert(0, sys.argv[1])
-    import addon.core
+    import gi_layers.core
 
     def blender():
         return sorted({m.split(".")[0] for m in sys.modules if m.startswith(("bpy", "_bpy", "mathutils"))})
 
-    names = [m.name for m in pkgutil.walk_packages(addon.core.__path__, "addon.core.")]
+    names = [m.name for m in pkgutil.walk_packages(gi_layers.core.__path__, "gi_layers.core.")]
     for name in names:
         importlib.import_module(name)
         assert not blender(), f"importing {name} imported {', '.join(blender())}"
@@ -32,12 +32,12 @@ IMPORT_ALL_OF_THE_CORE = textwrap.dedent("""
 
 def test_importing_every_core_module_imports_no_bpy():
     # A fresh interpreter (this one has bpy loaded by other tests), the test
-    # environment's Python: every module under addon/core, found by walking it.
+    # environment's Python: every module under gi_layers/core, found by walking it.
     run = subprocess.run([sys.executable, "-c", IMPORT_ALL_OF_THE_CORE, str(ROOT)], cwd=ROOT,
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stdout + run.stderr
-    expected = [p for p in (ROOT / "addon" / "core").rglob("*.py") if "__pycache__" not in p.parts]
-    assert int(run.stdout.split()[-1]) == len(expected) - 1  # every module but addon/core/__init__.py itself
+    expected = [p for p in (ROOT / "gi_layers" / "core").rglob("*.py") if "__pycache__" not in p.parts]
+    assert int(run.stdout.split()[-1]) == len(expected) - 1  # every module but gi_layers/core/__init__.py itself
 
 
 def _imported(path: Path) -> set[str]:
@@ -55,7 +55,7 @@ def _imported(path: Path) -> set[str]:
 
 def test_the_product_never_imports_the_development_tools():
     offenders = {str(p.relative_to(ROOT)): sorted(n for n in _imported(p) if n.split(".")[0] == "gilayers_dev")
-                 for p in (ROOT / "addon").rglob("*.py") if "__pycache__" not in p.parts}
+                 for p in (ROOT / "gi_layers").rglob("*.py") if "__pycache__" not in p.parts}
     assert not {k: v for k, v in offenders.items() if v}
-    # The dev package is found by absolute name from the repository: it imports the product as `addon`.
-    assert "addon.core.exr" in _imported(ROOT / "gilayers_dev" / "figures.py")
+    # The dev package is found by absolute name from the repository: it imports the product as `gi_layers`.
+    assert "gi_layers.core.exr" in _imported(ROOT / "gilayers_dev" / "figures.py")

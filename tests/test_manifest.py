@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parent.parent
 def test_manifest_validates_with_blenders_extension_tool(tmp_path):
     tool = next(Path(bpy.utils.resource_path("LOCAL")).rglob("bl_pkg/cli/blender_ext.py"))
     package = tmp_path / "gi_layers"
-    shutil.copytree(ROOT / "addon", package, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(ROOT / "gi_layers", package, ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy(ROOT / "blender_manifest.toml", package)
     run = subprocess.run([sys.executable, str(tool), "validate", str(package)], capture_output=True, text=True)
     assert run.returncode == 0 and "Success" in run.stdout, run.stdout + run.stderr

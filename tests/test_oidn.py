@@ -1,4 +1,4 @@
-"""Open Image Denoise through the compositor's Denoise node (``addon.blender.oidn``), in
+"""Open Image Denoise through the compositor's Denoise node (``gi_layers.blender.oidn``), in
 both Blender versions, outside and inside a render. Nothing is skipped: a Blender
 without OIDN fails these tests."""
 
@@ -6,9 +6,9 @@ import bpy
 import numpy as np
 import pytest
 
-from addon.blender import oidn, scenes
-from addon.core import exr
-from addon.core.errors import GILayersError
+from gi_layers.blender import oidn, scenes
+from gi_layers.core import exr
+from gi_layers.core.errors import GILayersError
 
 H, W = 96, 128
 

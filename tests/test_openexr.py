@@ -1,4 +1,4 @@
-"""The EXR fallback (addon/core/openexr.py) writes what OpenImageIO and Blender read identically.
+"""The EXR fallback (gi_layers/core/openexr.py) writes what OpenImageIO and Blender read identically.
 
 OpenImageIO is the reference on both sides: files the fallback writes are read back
 through OIIO bit for bit, and files OIIO writes (single- and multi-part, as Blender
@@ -13,9 +13,9 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from addon.blender import scenes
-from addon.core import exr, openexr, preview
-from addon.core.errors import GILayersError
+from gi_layers.blender import scenes
+from gi_layers.core import exr, openexr, preview
+from gi_layers.core.errors import GILayersError
 from blender_compositor import composite_image_socket
 
 

@@ -14,13 +14,13 @@ passes must agree with the brute force and, ray for ray, with each other.
 import numpy as np
 import pytest
 
-from addon.core import gl
-from addon.core.camera import Camera
-from addon.core.raytrace import grid as grid_module
-from addon.core.raytrace.gpu import NO_HIT, GridTextures, trace_rays
-from addon.core.raytrace.grid import GridMemoryError, build, radix_argsort
-from addon.core.raytrace.triangles import Triangles, flatten
-from addon.core.scene import SceneArrays
+from gi_layers.core import gl
+from gi_layers.core.camera import Camera
+from gi_layers.core.raytrace import grid as grid_module
+from gi_layers.core.raytrace.gpu import NO_HIT, GridTextures, trace_rays
+from gi_layers.core.raytrace.grid import GridMemoryError, build, radix_argsort
+from gi_layers.core.raytrace.triangles import Triangles, flatten
+from gi_layers.core.scene import SceneArrays
 from synthetic import aligned_box, translation
 
 MODES = ("single", "staged")
@@ -726,7 +726,7 @@ def test_unknown_trace_mode_is_refused():
 
 
 def test_module_constants_agree_with_the_shader():
-    from addon.core.raytrace import gpu
+    from gi_layers.core.raytrace import gpu
 
     text = (gl.SHADER_DIR / "raytrace" / "grid.glsl").read_text()
     assert f"#define GRID_REF_ROW_BITS {gpu.REF_ROW_BITS}" in text

@@ -3,8 +3,8 @@ slab against its Fresnel series, and Cycles' own specular passes of the same sce
 
 import numpy as np
 
-from addon.core.render import render_layers
-from addon.core.scene import InstanceShading, Light, Lights
+from gi_layers.core.render import render_layers
+from gi_layers.core.scene import InstanceShading, Light, Lights
 import ztest
 from synthetic import aligned_box, quad, rotation_x, scene_of, translation
 
@@ -133,7 +133,7 @@ def test_background_is_zero_and_samples_must_be_positive():
     got = reflection(scene, samples=1)
     assert np.all(got[0, 0] == 0.0) and np.all(got[12, 12] > 0.0)
     import pytest
-    from addon.core.errors import GILayersError
+    from gi_layers.core.errors import GILayersError
 
     with pytest.raises(GILayersError, match="reflection_rt.samples"):
         reflection(scene, samples=0)
@@ -150,7 +150,7 @@ def cycles_mirror_scene():
     then exactly what reflection_rt defines."""
     import bpy
 
-    from addon.blender import scenes
+    from gi_layers.blender import scenes
 
     scene = scenes.empty_file()
     scenes.set_resolution(scene, 64, 48)
@@ -202,8 +202,8 @@ def cycles_mirror_scene():
 
 
 def test_reflection_agrees_with_cycles_specular_passes():
-    from addon.blender import reference
-    from addon.blender.extract import extract
+    from gi_layers.blender import reference
+    from gi_layers.blender.extract import extract
 
     scene = cycles_mirror_scene()
     arrays = extract(scene)

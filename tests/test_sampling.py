@@ -11,7 +11,7 @@ second.
 
 import numpy as np
 
-from addon.core import gl
+from gi_layers.core import gl
 
 POINTS = 64
 SEEDS = 512
@@ -29,7 +29,7 @@ void main() {{
 def sample_points() -> np.ndarray:
     """(SEEDS, POINTS, 2): row s holds points 0..POINTS-1 of the set of seed s."""
     with gl.current() as ctx:
-        prog = ctx.program(vertex_shader=gl.shader_source("fullscreen.vert"),
+        prog = ctx.program(vertex_shader=gl.shader_source("common/fullscreen.vert"),
                            fragment_shader=FRAGMENT.format(sampling=gl.shader_source("common/sampling.glsl")))
         tex = ctx.texture((POINTS, SEEDS), 2, dtype="f4")
         fbo = ctx.framebuffer(color_attachments=[tex])

@@ -4,8 +4,8 @@ Cycles' own shadow fraction (Diffuse Direct with / without shadows)."""
 import numpy as np
 
 from gilayers_dev.compare import dilate, silhouettes
-from addon.core.render import render_layers
-from addon.core.scene import Light, Lights
+from gi_layers.core.render import render_layers
+from gi_layers.core.scene import Light, Lights
 import ztest
 from synthetic import aligned_box, quad, scene_of, translation
 
@@ -153,7 +153,7 @@ def cycles_shadow_scene():
     spot (all casting), and a point light that casts no shadow."""
     import bpy
 
-    from addon.blender import scenes
+    from gi_layers.blender import scenes
 
     scene = scenes.empty_file()
     scenes.set_resolution(scene, 96, 72)  # enough pixels away from silhouettes
@@ -183,8 +183,8 @@ def test_shadow_fraction_agrees_with_cycles():
     """Two renders a side with different seeds estimate each pixel's noise; the
     difference must be unbiased, explained by that noise (tests/ztest.py), and have no
     more outliers beyond the corrected threshold than ao_rt's comparison allows."""
-    from addon.blender import reference
-    from addon.blender.extract import extract
+    from gi_layers.blender import reference
+    from gi_layers.blender.extract import extract
 
     scene = cycles_shadow_scene()
     arrays = extract(scene)

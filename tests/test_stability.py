@@ -38,12 +38,12 @@ import sys
 import numpy as np
 import pytest
 
-from addon.core.camera import Camera
+from gi_layers.core.camera import Camera
 from gilayers_dev.compare import COVERED_BELOW, silhouettes
-from addon.core.graph import INPUTS
-from addon.core.passes import GRAPH
-from addon.core.render import render_layers
-from addon.core.scene import Light, Lights, SceneArrays, build_mesh
+from gi_layers.core.graph import INPUTS
+from gi_layers.core.passes import GRAPH
+from gi_layers.core.render import render_layers
+from gi_layers.core.scene import Light, Lights, SceneArrays, build_mesh
 from synthetic import aligned_box, planar_quad, rotation_x, translation
 from synthetic_ao import render_raw
 
@@ -481,7 +481,7 @@ ENTRY = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 def _blend(path, build):
     import bpy
 
-    from addon.blender import scenes
+    from gi_layers.blender import scenes
 
     scenes.empty_file()
     build(bpy, scenes)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from addon.core.passes import GRAPH
+from gi_layers.core.passes import GRAPH
 
 TUNING = json.loads((Path(__file__).resolve().parent.parent / "docs" / "measurements" / "tuning.json").read_text())
 

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from addon.core import exr
+from gi_layers.core import exr
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/, for the helpers shared with the bpy tests
 from depth_match import assert_same_depth  # noqa: E402

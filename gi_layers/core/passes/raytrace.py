@@ -1,0 +1,174 @@
+"""Ray-traced passes: the grid, the surfaces camera rays see, and ``ao_rt``.
+
+``grid`` is built only when a requested layer traces rays (the pass graph sees to
+that) and only over what those rays can reach: each ray layer registers a *reach*
+(``RAY_REACH``) that turns the box of visible points into the box its rays can touch
+(AO: the visible points grown by the AO distance), and the grid covers their union.
+Geometry outside it is never flattened or uploaded.
+
+``ao_rt`` is the project's ground truth: Cycles' AO pass, computed the way Cycles
+computes it (see ``raytrace/ao.frag`` and ``common/terminator.glsl``), so at high sample
+counts it agrees with a Cycles reference within their joint noise.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from .. import denoise, gl
+from ..graph import Frame, Pass
+from ..params import Param
+from ..raytrace import grid as grid_build
+from ..raytrace.ao import SURFACE_TEXTURES, surface_targets, trace_ao_texture
+from ..raytrace.gpu import GridTextures
+from ..raytrace.triangles import flatten
+from .ao_common import ao_layer_spec, camera_uniforms
+from .gbuffer import gbuffer_pixels, place_in_output
+
+Box = tuple[np.ndarray, np.ndarray]
+# layer name -> (frame, box of visible points) -> box its rays can reach, or None: anywhere
+RAY_REACH: dict[str, Callable[[Frame, Box], Box | None]] = {}
+
+
+def visible_box(frame: Frame) -> Box | None:
+    """View-space bounds of the points the G-buffer sees (None: it sees nothing)."""
+    depth = gbuffer_pixels(frame, "depth")[..., 0][::-1]  # GL row order, as view_position
+    covered = depth > 0
+    if not covered.any():
+        return None
+    camera = frame.scene.camera
+    h, w = depth.shape
+    left, right, bottom, top = camera.window_viewplane()
+    x = left + (right - left) * (np.arange(w) + 0.5) / w
+    y = bottom + (top - bottom) * (np.arange(h) + 0.5) / h
+    z = depth[covered].astype(np.float64)
+    rows, cols = np.nonzero(covered)
+    if camera.projection == "ORTHO":
+        px, py = x[cols], y[rows]
+    else:
+        px, py = x[cols] * z, y[rows] * z
+    points = np.stack([px, py, -z], axis=1)
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    # Pixel centres miss the last half pixel of an object: grow by a pixel's footprint.
+    footprint = max((right - left) / w, (top - bottom) / h) * (1.0 if camera.projection == "ORTHO" else float(z.max()))
+    return lo - footprint, hi + footprint
+
+
+def reach_of_ao(frame: Frame, visible: Box) -> Box:
+    r = frame.ao_distance
+    return visible[0] - r, visible[1] + r
+
+
+# Every ray pass's seed: its samples are scrambled per pixel and seed (common/sampling.glsl).
+RAY_SEED = Param(0, 0, 2**31 - 1, "decorrelates renders: the same seed gives the same noise")
+
+
+def denoised(frame: Frame, name: str, values: dict, image: np.ndarray, limits: tuple[float, float],
+             luminance_stops: tuple[float, ...] = denoise.LUMINANCE_STOPS) -> np.ndarray:
+    """A ray-traced layer's (H, W, C) estimate in GL row order, denoised as its
+    ``denoise`` setting asks, guided by the surfaces the camera rays hit, and clipped to
+    the layer's ``limits``; the report gets the mode and how far denoising moved the
+    layer's mean (``denoise.mean_shift``, of the clipped layer)."""
+    mode = values["denoise"]
+    notes = frame.notes.setdefault("denoise", {})
+    if mode == "off":
+        notes[name] = {"mode": "off"}
+        return np.clip(image, *limits)
+    surfaces = frame.resources["surfaces"]
+    size = surfaces["size"]
+    covered = np.frombuffer(surfaces["u_surface_position"].read(), np.float32).reshape(size[1], size[0], 4)[..., 3] > 0.5
+    if mode == "fast":
+        out = denoise.atrous(image, surfaces, denoise.camera_footprint(frame.scene.camera, size),
+                             int(values["denoise_iterations"]), luminance_stops)
+    else:
+        normal = np.frombuffer(surfaces["u_surface_normal"].read(), np.float32).reshape(size[1], size[0], 4)[..., :3]
+        out = denoise.quality(image, np.where(covered[..., None], normal, 0.0).astype(np.float32))
+    raw = np.clip(image, *limits)
+    out = np.where(covered[..., None], np.clip(out, *limits), raw).astype(np.float32)
+    notes[name] = {"mode": mode, **({"iterations": int(values["denoise_iterations"])} if mode == "fast" else {}),
+                   "mean_shift": round(denoise.mean_shift(raw, out, covered), 6)}
+    return out
+
+
+class GridPass(Pass):
+    name = "grid"
+    needs = ("gbuffer",)
+    makes = ("grid",)
+    parameters = {
+        "density": Param(grid_build.DEFAULT_DENSITY, 0.01, 64.0, "leaf cells per triangle in each top cell (the resolution heuristic's lambda)"),
+        "memory_mb": Param(grid_build.DEFAULT_MEMORY_MB, 16.0, 1.0e6, "refuse to build a grid needing more memory than this (MB)"),
+    }
+
+    def run(self, frame: Frame) -> None:
+        values = self.values(frame)
+        visible = visible_box(frame)
+        box = None
+        if visible is not None:
+            reaches = [RAY_REACH[name](frame, visible) for name in frame.requested if name in RAY_REACH]
+            if reaches and all(r is not None for r in reaches):
+                box = (np.min([r[0] for r in reaches], axis=0), np.max([r[1] for r in reaches], axis=0))
+        triangles = flatten(frame.scene, box)
+        grid = grid_build.build(triangles, float(values["density"]), float(values["memory_mb"]), box)
+        frame.notes["grid"] = grid.statistics()
+        frame.resources["grid"] = GridTextures.upload(grid, with_normals=True)
+
+
+class SurfacesPass(Pass):
+    """What each pixel's camera ray hits, as surface samples (``raytrace/surfaces.glsl``)."""
+
+    name = "surfaces"
+    needs = ("grid",)
+    makes = ("surfaces",)
+
+    def run(self, frame: Frame) -> None:
+        camera = frame.scene.camera
+        size = frame.resources["gbuffer"]["size"]
+        grid = frame.resources["grid"]
+        textures, fbo = surface_targets(size)
+        gl.fullscreen(
+            "raytrace/surfaces.frag", fbo, grid.textures(),
+            {**grid.uniforms(), **camera_uniforms(frame, size),
+             "u_clip": (float(camera.clip_start), float(camera.clip_end))},
+        )
+        frame.resources["surfaces"] = {**textures, "fbo": fbo, "size": size}
+
+
+class AORTPass(Pass):
+    """Unbiased with ``denoise=off``: the reference the other methods are measured
+    against. The denoised presets trade a small, reported bias at creases and contact
+    shadows for far less noise per ray (``core/denoise.py``)."""
+
+    name = "ao_rt"
+    needs = ("surfaces", "grid")
+    makes = ("ao_rt",)
+    layers = (ao_layer_spec("ao_rt", "ray-traced AO through the two-level grid, as Cycles' AO pass computes it; 0 for background"),)
+    parameters = {
+        "samples": Param(16, 1, 65536, "rays per pixel"),
+        "batch": Param(8, 1, 256, "rays per pixel per draw (long draws can trip GPU watchdogs)"),
+        "seed": RAY_SEED,
+        **denoise.DENOISE_PARAMETERS,
+    }
+    presets = {
+        "low": {"samples": 2, "denoise": "fast"},
+        "medium": {"samples": 4, "denoise": "fast"},
+        "high": {"samples": 64, "denoise": "off"},
+        "ultra": {"samples": 256, "denoise": "off"},
+    }
+
+    def run(self, frame: Frame) -> None:
+        values = self.values(frame)
+        surfaces = frame.resources["surfaces"]
+        textures = {name: surfaces[name] for name in SURFACE_TEXTURES}
+        ao, release = trace_ao_texture(frame.resources["grid"], textures, surfaces["size"], int(values["samples"]),
+                                       frame.ao_distance, int(values["seed"]), int(values["batch"]))
+        try:
+            raw = np.frombuffer(ao.read(), np.float32).reshape(surfaces["size"][1], surfaces["size"][0], 1)
+        finally:
+            release()
+        ao = denoised(frame, "ao_rt", values, raw, (0.0, 1.0))
+        frame.resources["ao_rt"] = place_in_output(frame, ao[::-1], 0.0)
+
+
+RAY_REACH["ao_rt"] = reach_of_ao

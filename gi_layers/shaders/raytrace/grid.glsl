@@ -1,0 +1,257 @@
+// Ray tracing through the two-level grid built by gi_layers/core/raytrace/grid.py.
+//
+// Data (all textures, so it runs on GLSL 4.1 without storage buffers):
+//   u_grid_cells     usampler3D RGBA32UI: per top cell (first leaf, leaf cells per axis
+//                    packed x | y << 10 | z << 20 or 0 without a leaf grid, first and
+//                    count of its large triangles' references)
+//   u_grid_leaf_lo   sampler3D RGBA32F: per top cell, the corner of its leaf grid
+//   u_grid_leaf_size sampler3D RGBA32F: per top cell, its leaf cell size
+//   u_grid_leaves    usampler2D RG32UI: per leaf (first reference, reference count),
+//                    row-major, GRID_LEAF_ROW_BITS bits of leaf index per row
+//   u_grid_refs      usampler2D R32UI:  triangle indices grouped by leaf, then each
+//                    top cell's large triangles; row-major, GRID_REF_ROW_BITS bits of
+//                    index per row
+//   u_tri_vertices   sampler2D RGBA32F: 3 texels per triangle (v0, v1, v2; view space),
+//                    GRID_TRI_ROW_BITS bits of triangle index per row; v0.w holds the
+//                    triangle's terminator offset cutoff
+//   u_grid_lo, u_grid_cell, u_grid_dims: the top grid's box and cells
+//
+// Stages, as in the lecture this project grew from: voxel precalculation (grid_enter:
+// clip the ray to the grid's box, find the entry cell, or report the ray dead), the
+// traverser (grid_step: a 3D DDA, Amanatides & Woo 1987, "A Fast Voxel Traversal
+// Algorithm for Ray Tracing", over the top cells) and the intersector
+// (grid_intersect_cell: the same DDA through the top cell's leaf grid, testing every
+// triangle of each leaf it crosses, watertight). rt_stage_*.frag run the stages as
+// separate passes over textures of ray states; grid_trace loops them in one shader.
+
+uniform usampler3D u_grid_cells;
+uniform sampler3D u_grid_leaf_lo;
+uniform sampler3D u_grid_leaf_size;
+uniform usampler2D u_grid_leaves;
+uniform usampler2D u_grid_refs;
+uniform sampler2D u_tri_vertices;
+uniform vec3 u_grid_lo;
+uniform vec3 u_grid_cell;
+uniform ivec3 u_grid_dims;
+
+#define GRID_REF_ROW_BITS 12
+#define GRID_LEAF_ROW_BITS 12
+#define GRID_TRI_ROW_BITS 10
+#define GRID_INFINITY 3.0e38
+
+// Ray states (the seed's): still traversing, waiting at a cell with triangles to test,
+// missed the grid, hit something, left the grid without a hit.
+#define RAY_ACTIVE 0
+#define RAY_WAIT 1
+#define RAY_DEAD 2
+#define RAY_INACTIVE 3
+#define RAY_OVERFLOW 4
+
+// Ray visibility (Blender's Object ray visibility; VISIBLE_* in gi_layers/core/scene.py):
+// each triangle carries its object's bits in v1.w, and a ray skips triangles without
+// the bit of its kind. Set grid_ray_mask before tracing: camera rays need CAMERA, AO
+// and shadow rays SHADOW (as in Cycles, where AO rays are shadow rays), mirror rays
+// GLOSSY, refracted rays TRANSMISSION. The default sees everything.
+#define RAY_VISIBLE_CAMERA 1u
+#define RAY_VISIBLE_SHADOW 2u
+#define RAY_VISIBLE_DIFFUSE 4u
+#define RAY_VISIBLE_GLOSSY 8u
+#define RAY_VISIBLE_TRANSMISSION 16u
+uint grid_ray_mask = 0xFFFFFFFFu;
+
+// Texel k of item `index` in a texture of rows holding 2^row_bits items of `per` texels
+// each (gi_layers/core/raytrace/gpu.py lays the data textures out so).
+ivec2 row_texel(uint index, int row_bits, int per, int k) {
+    return ivec2(int(index & ((1u << row_bits) - 1u)) * per + k, int(index >> row_bits));
+}
+
+// Three ints below 1024 in one uint: x | y << 10 | z << 20.
+ivec3 unpack_10_10_10(uint p) {
+    return ivec3(int(p & 1023u), int((p >> 10) & 1023u), int(p >> 20));
+}
+
+vec4 triangle_texel(uint tri, int corner) {
+    return texelFetch(u_tri_vertices, row_texel(tri, GRID_TRI_ROW_BITS, 3, corner), 0);
+}
+
+uint reference(uint index) {
+    return texelFetch(u_grid_refs, row_texel(index, GRID_REF_ROW_BITS, 1, 0), 0).r;
+}
+
+// Watertight ray/triangle intersection (Woop, Benthin & Wald 2013, JCGT 2(1)): the ray
+// is sheared onto +Z, so the edge functions of neighbouring triangles are computed from
+// identical numbers and no ray slips through a shared edge. Precomputed once per ray.
+struct RayShear {
+    int kx, ky, kz;
+    vec3 s;  // (Sx, Sy, Sz) of the paper
+};
+
+RayShear ray_shear(vec3 d) {
+    vec3 a = abs(d);
+    int kz = a.x > a.y ? (a.x > a.z ? 0 : 2) : (a.y > a.z ? 1 : 2);
+    int kx = kz == 2 ? 0 : kz + 1;
+    int ky = kx == 2 ? 0 : kx + 1;
+    if (d[kz] < 0.0) { int t = kx; kx = ky; ky = t; }  // keep the winding
+    RayShear r;
+    r.kx = kx; r.ky = ky; r.kz = kz;
+    r.s = vec3(d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]);
+    return r;
+}
+
+// Hit distance t in (tmin, tmax] and the barycentric weights of v1 and v2, or false.
+// Both faces count: AO and shadows are blocked by back faces too, as in Cycles.
+bool intersect_triangle(vec3 o, RayShear r, uint tri, float tmin, float tmax, out float t, out vec2 uv) {
+    vec3 a = triangle_texel(tri, 0).xyz - o;
+    vec4 b_and_visibility = triangle_texel(tri, 1);
+    if ((uint(b_and_visibility.w) & grid_ray_mask) == 0u) return false;
+    vec3 b = b_and_visibility.xyz - o;
+    vec3 c = triangle_texel(tri, 2).xyz - o;
+    float ax = a[r.kx] - r.s.x * a[r.kz], ay = a[r.ky] - r.s.y * a[r.kz];
+    float bx = b[r.kx] - r.s.x * b[r.kz], by = b[r.ky] - r.s.y * b[r.kz];
+    float cx = c[r.kx] - r.s.x * c[r.kz], cy = c[r.ky] - r.s.y * c[r.kz];
+    float u = cx * by - cy * bx;
+    float v = ax * cy - ay * cx;
+    float w = bx * ay - by * ax;
+    if ((u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0)) return false;
+    float det = u + v + w;
+    if (det == 0.0) return false;
+    float T = r.s.z * (u * a[r.kz] + v * b[r.kz] + w * c[r.kz]);
+    t = T / det;
+    if (!(t > tmin && t <= tmax)) return false;
+    uv = vec2(v, w) / det;
+    return true;
+}
+
+// Traversal state of one ray in one grid (the top grid between stages, or a leaf grid
+// inside the intersector).
+struct GridRay {
+    ivec3 cell;
+    vec3 t_next;   // ray distance at which the next cell boundary on each axis is crossed
+    float t_end;   // the ray's last distance inside the grid (and its tmax)
+};
+
+// Voxel precalculation for a grid of `dims` cells of size `cell` from corner `lo`:
+// clip [tmin, tmax] to its box (slabs, with axis-parallel rays handled without
+// dividing by zero) and find the cell the ray starts in.
+bool dda_enter(vec3 o, vec3 d, float tmin, float tmax, vec3 lo, vec3 cell, ivec3 dims, out GridRay g) {
+    vec3 hi = lo + cell * vec3(dims);
+    float t0 = tmin, t1 = tmax;
+    for (int i = 0; i < 3; i++) {
+        if (d[i] == 0.0) {
+            if (o[i] < lo[i] || o[i] > hi[i]) return false;
+        } else {
+            float ta = (lo[i] - o[i]) / d[i], tb = (hi[i] - o[i]) / d[i];
+            t0 = max(t0, min(ta, tb));
+            t1 = min(t1, max(ta, tb));
+        }
+    }
+    if (t0 > t1) return false;
+    vec3 p = o + d * t0;
+    g.cell = clamp(ivec3(floor((p - lo) / cell)), ivec3(0), dims - 1);
+    for (int i = 0; i < 3; i++) {
+        if (d[i] == 0.0) {
+            g.t_next[i] = GRID_INFINITY;
+        } else {
+            float boundary = lo[i] + cell[i] * float(g.cell[i] + (d[i] > 0.0 ? 1 : 0));
+            g.t_next[i] = (boundary - o[i]) / d[i];
+        }
+    }
+    g.t_end = t1;
+    return true;
+}
+
+float cell_exit(GridRay g) {
+    return min(min(g.t_next.x, g.t_next.y), g.t_next.z);
+}
+
+// The traverser: move to the neighbouring cell through the nearest boundary; false when
+// that leaves the grid or the ray's range.
+bool dda_step(vec3 d, vec3 cell, ivec3 dims, inout GridRay g) {
+    float t = cell_exit(g);
+    if (t > g.t_end) return false;
+    int axis = g.t_next.x <= g.t_next.y ? (g.t_next.x <= g.t_next.z ? 0 : 2) : (g.t_next.y <= g.t_next.z ? 1 : 2);
+    int step = d[axis] > 0.0 ? 1 : -1;
+    g.cell[axis] += step;
+    if (g.cell[axis] < 0 || g.cell[axis] >= dims[axis]) return false;
+    g.t_next[axis] += cell[axis] / abs(d[axis]);
+    return true;
+}
+
+bool grid_enter(vec3 o, vec3 d, float tmin, float tmax, out GridRay g) {
+    return dda_enter(o, d, tmin, tmax, u_grid_lo, u_grid_cell, u_grid_dims, g);
+}
+
+bool grid_step(vec3 d, inout GridRay g) {
+    return dda_step(d, u_grid_cell, u_grid_dims, g);
+}
+
+bool top_cell_occupied(ivec3 cell) {
+    uvec4 top = texelFetch(u_grid_cells, cell, 0);
+    return top.y != 0u || top.w != 0u;
+}
+
+// The triangles of references [first, first + count), keeping the nearest hit so far
+// in (best_t, best_tri, best_uv). True when any_hit and something was hit.
+bool intersect_references(vec3 o, RayShear r, float tmin, bool any_hit, uint first, uint count,
+                          inout float best_t, inout uint best_tri, inout vec2 best_uv) {
+    for (uint k = first; k < first + count; k++) {
+        uint tri = reference(k);
+        float t; vec2 uv;
+        if (intersect_triangle(o, r, tri, tmin, best_t, t, uv)) {
+            best_t = t; best_tri = tri; best_uv = uv;
+            if (any_hit) return true;
+        }
+    }
+    return false;
+}
+
+uvec2 leaf_references(uint leaf) {
+    return texelFetch(u_grid_leaves, row_texel(leaf, GRID_LEAF_ROW_BITS, 1, 0), 0).rg;
+}
+
+// The intersector: test the current top cell's large triangles, then walk its leaf
+// grid, if it has one (the same DDA, over the part of the ray inside the top cell and
+// before the best hit so far), testing each leaf's triangles. With any_hit the first
+// hit ends the search. Returns true when the search is over: a hit inside the leaf
+// being tested (a hit beyond a leaf's exit may be beaten by a triangle of a later leaf,
+// and one beyond the top cell's exit by a later top cell, so it waits until the ray
+// gets there).
+bool grid_intersect_cell(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, GridRay g,
+                         inout float best_t, inout uint best_tri, inout vec2 best_uv) {
+    uvec4 top = texelFetch(u_grid_cells, g.cell, 0);
+    if (intersect_references(o, r, tmin, any_hit, top.z, top.w, best_t, best_tri, best_uv)) return true;
+    // A hit is final once the walk has covered every distance before it: up to the
+    // current leaf's exit, and never past the top cell's (a thin leaf grid may reach
+    // a little beyond its top cell, into space another top cell answers for).
+    float top_exit = cell_exit(g);
+    if (top.y == 0u) return best_tri != 0xFFFFFFFFu && best_t <= top_exit;  // no leaf grid
+    ivec3 leaf_dims = unpack_10_10_10(top.y);
+    vec3 leaf_lo = texelFetch(u_grid_leaf_lo, g.cell, 0).xyz;
+    vec3 leaf_cell = texelFetch(u_grid_leaf_size, g.cell, 0).xyz;
+    GridRay leaf;
+    if (dda_enter(o, d, tmin, min(min(top_exit, g.t_end), best_t), leaf_lo, leaf_cell, leaf_dims, leaf)) {
+        int most = leaf_dims.x + leaf_dims.y + leaf_dims.z + 3;  // a ray crosses at most this many leaves
+        for (int i = 0; i < most; i++) {
+            uint index = top.x + uint(leaf.cell.x + leaf_dims.x * (leaf.cell.y + leaf_dims.y * leaf.cell.z));
+            uvec2 range = leaf_references(index);
+            if (intersect_references(o, r, tmin, any_hit, range.x, range.y, best_t, best_tri, best_uv)) return true;
+            if (best_tri != 0xFFFFFFFFu && best_t <= min(cell_exit(leaf), top_exit)) return true;
+            if (!dda_step(d, leaf_cell, leaf_dims, leaf)) break;
+        }
+    }
+    return best_tri != 0xFFFFFFFFu && best_t <= top_exit;
+}
+
+// The whole loop in one shader. Returns true on a hit with t in (tmin, tmax].
+bool grid_trace(vec3 o, vec3 d, float tmin, float tmax, bool any_hit, out float t, out uint tri, out vec2 uv) {
+    t = tmax; tri = 0xFFFFFFFFu; uv = vec2(0.0);
+    GridRay g;
+    if (!grid_enter(o, d, tmin, tmax, g)) return false;
+    RayShear r = ray_shear(d);
+    int cells = u_grid_dims.x + u_grid_dims.y + u_grid_dims.z + 3;  // a ray crosses at most this many
+    for (int i = 0; i < cells; i++) {
+        if (grid_intersect_cell(o, d, r, tmin, any_hit, g, t, tri, uv)) return true;
+        if (!grid_step(d, g)) break;
+    }
+    return tri != 0xFFFFFFFFu;
+}

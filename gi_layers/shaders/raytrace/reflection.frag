@@ -1,0 +1,144 @@
+#version 410 core
+// One batch of reflection_rt: the colour a perfect mirror would show at each pixel
+// (gi_layers/core/passes/reflections.py defines it). Per sample: the camera ray's hit; a
+// glass-like hit (u_tri_shading.w = its IOR) reflects or refracts by Fresnel, any other
+// first hit reflects as a perfect mirror about the shading normal; the path follows
+// glass interfaces up to u_max_depth and ends where it escapes (the world's colour) or
+// at the first opaque surface after the first hit, shaded with its emission plus its
+// diffuse albedo lit by the scene's lights (one sample of each, shadowed) and by the
+// world (one cosine-distributed visibility ray):
+//   L = emission + albedo / pi * sum_l E_l V_l + albedo * world * V_world.
+//
+// Glass: the unpolarised Fresnel reflectance of a dielectric (Fresnel's equations;
+// Born & Wolf, Principles of Optics, 1.5.2), reflect with probability F, else refract
+// by Snell's law (n1 sin t1 = n2 sin t2); total internal reflection when no refracted
+// direction exists. Choosing by F is an unbiased estimate of the F-weighted sum of the
+// two branches (Russian-roulette splitting, as Cycles' Glass BSDF samples). Entering or
+// leaving a glass object is told by the face hit: meshes are closed with outward
+// normals. Bounce rays start off the surface by the self-intersection offset only
+// (Cycles applies the terminator lift to shadow rays alone).
+
+#include "common/sampling.glsl"
+#include "common/terminator.glsl"
+#include "common/view.glsl"
+#include "raytrace/grid.glsl"
+#include "raytrace/surfaces.glsl"
+#include "raytrace/hit.glsl"
+#include "raytrace/lights.glsl"
+
+uniform sampler2D u_previous;
+uniform sampler2D u_tri_shading;  // 2 texels per triangle: albedo.rgb, glass IOR (0: opaque); emission.rgb
+uniform int u_first_sample;
+uniform int u_samples;
+uniform uint u_seed;
+uniform vec2 u_clip;
+uniform vec3 u_world;
+uniform int u_max_depth;
+
+out vec4 out_sum;
+
+vec4 shading_texel(uint tri, int k) {
+    return texelFetch(u_tri_shading, row_texel(tri, GRID_TRI_ROW_BITS, 2, k), 0);
+}
+
+vec3 random3(ivec2 texel, int sample_index, int dimension) {
+    return hash3(uvec3(uvec2(texel) ^ uvec2(uint(dimension) * 0x9E3779B9u, uint(sample_index) * 0x85EBCA6Bu),
+                       u_seed ^ (uint(sample_index) * 0xC2B2AE35u + uint(dimension))));
+}
+
+float fresnel_dielectric(float cos_i, float eta, out float cos_t) {
+    float sin2_t = eta * eta * max(0.0, 1.0 - cos_i * cos_i);
+    if (sin2_t >= 1.0) { cos_t = 0.0; return 1.0; }
+    cos_t = sqrt(1.0 - sin2_t);
+    float rs = (eta * cos_i - cos_t) / (eta * cos_i + cos_t);
+    float rp = (cos_i - eta * cos_t) / (cos_i + eta * cos_t);
+    return 0.5 * (rs * rs + rp * rp);
+}
+
+vec3 bounce_origin(Surface s, vec3 d) {
+    float side = dot(s.ng, d);
+    return offset_origin(s.p, side >= 0.0 ? s.ng : -s.ng, s.magnitude);
+}
+
+vec3 cosine_direction(vec3 n, vec2 u) {
+    vec2 disk = light_disk(u);
+    vec3 t, b;
+    light_frame(n, t, b);
+    return normalize(t * disk.x + b * disk.y + n * sqrt(max(0.0, 1.0 - dot(disk, disk))));
+}
+
+// Radiance leaving opaque surface s towards the path (see the header).
+vec3 shade(Surface s, uint tri, ivec2 texel, int sample_index) {
+    vec4 a = shading_texel(tri, 0);
+    vec3 radiance = shading_texel(tri, 1).rgb;
+    if (max(max(a.r, a.g), a.b) <= 0.0) return radiance;
+    vec3 direct = vec3(0.0);
+    for (int l = 0; l < u_light_count; l++) {
+        Light light = light_at(l);
+        vec3 wi; float dist; vec3 e;
+        if (!sample_light(light, s.p, s.n, random3(texel, sample_index, 16 + l).xy, wi, dist, e)) continue;
+        if (light.cast_shadow) {
+            float tmax = dist >= 1.0e38 ? GRID_INFINITY : dist * (1.0 - 1.0e-5);
+            float t; uint hit; vec2 uv;
+            grid_ray_mask = RAY_VISIBLE_SHADOW;
+            if (grid_trace(ray_origin(s, wi), wi, 0.0, tmax, true, t, hit, uv)) continue;
+        }
+        direct += e;
+    }
+    radiance += a.rgb * direct / LIGHT_PI;
+    if (max(max(u_world.r, u_world.g), u_world.b) > 0.0) {
+        vec3 wi = cosine_direction(s.n, random3(texel, sample_index, 15).xy);
+        float t; uint hit; vec2 uv;
+        grid_ray_mask = RAY_VISIBLE_SHADOW;
+        if (!grid_trace(ray_origin(s, wi), wi, 0.0, GRID_INFINITY, true, t, hit, uv)) radiance += a.rgb * u_world;
+    }
+    return radiance;
+}
+
+void main() {
+    ivec2 texel = ivec2(gl_FragCoord.xy);
+    vec4 sum = texelFetch(u_previous, texel, 0);
+    // The camera ray, as raytrace/surfaces.frag: planar depth = t for both projections.
+    vec3 plane = view_position(gl_FragCoord.xy, 1.0);
+    vec3 o0 = u_orthographic ? vec3(plane.xy, 0.0) : vec3(0.0);
+    vec3 d0 = u_orthographic ? vec3(0.0, 0.0, -1.0) : plane;
+    float t0; uint tri0; vec2 uv0;
+    grid_ray_mask = RAY_VISIBLE_CAMERA;
+    if (!grid_trace(o0, d0, u_clip.x, u_clip.y, false, t0, tri0, uv0)) { out_sum = sum; return; }
+    vec3 dir0 = normalize(d0);
+    bool front0;
+    Surface first = hit_surface(tri0, uv0, dir0, front0);
+    for (int i = 0; i < u_samples; i++) {
+        int k = u_first_sample + i;
+        Surface s = first;
+        uint tri = tri0;
+        bool front = front0;
+        vec3 d = dir0;
+        vec3 colour = vec3(0.0);
+        for (int depth = 0; depth <= u_max_depth; depth++) {
+            float ior = shading_texel(tri, 0).w;
+            if (depth > 0 && ior <= 0.0) { colour = shade(s, tri, texel, k); break; }
+            if (depth == u_max_depth) break;  // out of interfaces: black, as a renderer's bounce limit
+            float cos_i = -dot(d, s.n);
+            if (ior > 0.0) {
+                float eta = front ? 1.0 / ior : ior;
+                float cos_t;
+                float f = cos_i > 0.0 ? fresnel_dielectric(cos_i, eta, cos_t) : 1.0;
+                bool reflected = random3(texel, k, depth).x < f;
+                if (reflected) d = reflect(d, s.n);
+                else d = normalize(eta * d + (eta * cos_i - cos_t) * s.n);
+                grid_ray_mask = reflected ? RAY_VISIBLE_GLOSSY : RAY_VISIBLE_TRANSMISSION;
+            } else {
+                d = reflect(d, s.n);  // the first hit as a perfect mirror
+                grid_ray_mask = RAY_VISIBLE_GLOSSY;
+            }
+            float t; uint hit; vec2 uv;
+            if (!grid_trace(bounce_origin(s, d), d, 0.0, GRID_INFINITY, false, t, hit, uv)) { colour = u_world; break; }
+            tri = hit;
+            s = hit_surface(hit, uv, d, front);
+        }
+        sum.rgb += colour;
+    }
+    sum.w += float(u_samples);
+    out_sum = sum;
+}
