@@ -113,8 +113,8 @@ def _positive(kind):
 
 
 def _bake_parser(sub) -> None:
-    from .core.bake import SHARED_TEXELS_LIMIT
-    from .core.bake_denoise import MAX_ITERATIONS, MODES as BAKE_DENOISE_MODES, reach as bake_reach
+    from .core.bake.coverage import SHARED_TEXELS_LIMIT
+    from .core.bake.denoise_settings import MAX_ITERATIONS, MODES as BAKE_DENOISE_MODES, reach as bake_reach
 
     bake = sub.add_parser("bake", help="bake ray-traced AO of objects into an image (UV) or a colour attribute")
     source = bake.add_mutually_exclusive_group(required=True)
@@ -153,11 +153,12 @@ def _bake_parser(sub) -> None:
 
 
 def cmd_bake(args) -> int:
-    from .core import bake as core_bake
+    from .core.bake.denoise_settings import check_denoise
+    from .core.bake.image import check_image_path, write_image
 
     if args.margin < 0:
         raise GILayersError(f"--margin must be 0 or more, got {args.margin}")
-    core_bake.check_denoise(args.denoise, args.denoise_iterations)
+    check_denoise(args.denoise, args.denoise_iterations)
     several = len(args.objects) > 1 and "{object}" in str(args.out)
     groups = [[name] for name in args.objects] if several else [args.objects]
     outs, reports = [], []
@@ -168,7 +169,7 @@ def cmd_bake(args) -> int:
                 raise GILayersError("a vertex bake writes one .blend: bake one object, or put {object} in --out")
             out = exr.check_output_path(out, (".blend",))
         else:
-            out = core_bake.check_image_path(out, args.bits)
+            out = check_image_path(out, args.bits)
         report = args.report if args.report and not several else out.with_suffix(".json")
         if args.report and several:
             report = Path(str(args.report).replace("{object}", group[0]))
@@ -196,7 +197,7 @@ def cmd_bake(args) -> int:
                                          seed=args.seed, allow_overlap=args.allow_overlap, denoise=args.denoise,
                                          denoise_iterations=args.denoise_iterations)
             with exr.atomic_paths(out, report_path) as (image_tmp, report_tmp):
-                core_bake.write_image(image_tmp, result.rgba(), args.bits)
+                write_image(image_tmp, result.rgba(), args.bits)
                 exr.write_json(report_tmp, {**result.report, "out": str(out), "image": image.name})
         for line in result.report.get("warnings", ()):
             print(f"gilayers: warning: {line} (listed in {report_path})", file=sys.stderr)

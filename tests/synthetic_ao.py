@@ -15,7 +15,7 @@ import numpy as np
 from gi_layers.core.camera import Camera
 from gi_layers.core.graph import Frame
 from gi_layers.core.passes import GRAPH
-from gi_layers.core.passes.gbuffer import read_texture
+from gi_layers.core.readback import read_texture
 from gi_layers.core.scene import SceneArrays, build_mesh
 from gi_layers.core import gl
 from synthetic import planar_quad, rotation_x, translation
@@ -202,7 +202,7 @@ def render_raw(scene: SceneArrays, layer: str, settings: dict | None = None):
         try:
             for pass_class in GRAPH.plan([layer]).passes:
                 pass_class().run(frame)
-            raw = read_texture(frame.resources[f"{layer}:raw"]["texture"], 1)[..., 0].copy()
+            raw = read_texture(frame.resources[f"{layer}:raw"].texture, 1)[..., 0].copy()
             final = frame.resources[layer][..., 0].copy()
         finally:
             frame.release()

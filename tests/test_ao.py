@@ -6,7 +6,7 @@ import pytest
 from gi_layers.core import gl
 from gi_layers.core.graph import Frame
 from gi_layers.core.passes import GRAPH
-from gi_layers.core.passes.ao_common import RESOLUTIONS, finish_ao, gbuffer_at
+from gi_layers.core.passes.ao_common import RESOLUTIONS, AOSettings, finish_ao, gbuffer_at
 from gi_layers.core.passes.gbuffer import GBufferPass
 from gi_layers.core.render import render_layers
 from synthetic import box, quad, rotation_x, scene_of, step_edge, translation
@@ -66,14 +66,11 @@ def _step_edge_frame(resolution):
     frame = Frame(scene=scene, settings={})
     GBufferPass().run(frame)
     low = gbuffer_at(frame, resolution)
-    w, h = low["size"]
-    depth = np.frombuffer(low["depth"].read(), np.float32).reshape(h, w)
+    w, h = low.size
+    depth = np.frombuffer(low.depth.read(), np.float32).reshape(h, w)
     # Raw AO: 0 on the near plane, 1 on the far one (GL rows, bottom first).
     raw_values = np.where(depth < 10, 0.0, 1.0).astype(np.float32)
-    ctx = gl.context()
-    tex = ctx.texture((w, h), 1, raw_values.tobytes(), dtype="f4")
-    frame.resources["test:raw"] = {"texture": tex}
-    return frame, {"texture": tex}
+    return frame, frame.gpu.texture((w, h), 1, raw_values.tobytes())
 
 
 @pytest.mark.parametrize("resolution", RESOLUTIONS)
@@ -81,7 +78,7 @@ def test_blur_and_upsampling_never_mix_across_a_depth_edge(resolution):
     with gl.current():
         frame, raw = _step_edge_frame(resolution)
         try:
-            out = finish_ao(frame, "test", raw, resolution, {"blur_radius": 16, "blur_tolerance": 0.02})
+            out = finish_ao(frame, raw, AOSettings(resolution=resolution, blur_radius=16, blur_tolerance=0.02))
         finally:
             frame.release()
     ao = out[..., 0]

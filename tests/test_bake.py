@@ -15,8 +15,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gi_layers.core import bake as core_bake
-from gi_layers.core.bake import BakeError
+from gi_layers.core.bake import coverage
+from gi_layers.core.bake.coverage import SHARED_TEXELS_LIMIT
+from gi_layers.core.bake.errors import BakeError
+from gi_layers.core.bake.mesh import bake_mesh
+from gi_layers.core.bake.topology import uv_border
+from gi_layers.core.bake.uv import bake_uv
+from gi_layers.core.bake.vertex import bake_vertices
 from gi_layers.core.scene import SceneArrays, build_mesh
 from tests import ztest
 from tests.synthetic import planar_quad
@@ -58,9 +63,9 @@ def test_floor_under_a_ceiling_matches_the_cosine_law():
     # distributed ray escapes iff cos(theta) < h / D, with probability (h / D)^2.
     floor, uv = grid_floor(2)
     scene = scene_with([floor, ceiling(0.5)], 1.0)
-    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
+    mesh = bake_mesh("floor", floor, np.eye(4), uv)
     samples = 64
-    result = core_bake.bake_uv(scene, [mesh], (48, 48), samples, 1.0, margin=2)
+    result = bake_uv(scene, [mesh], (48, 48), samples, 1.0, margin=2)
     inside = result.kind == 1
     values = result.ao[inside]
     expected = 0.25
@@ -72,8 +77,8 @@ def test_floor_under_a_ceiling_matches_the_cosine_law():
 
 def test_an_open_floor_is_unoccluded_and_the_texels_follow_blenders_rule():
     floor, uv = grid_floor(3)
-    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
-    result = core_bake.bake_uv(scene_with([floor], 1.0), [mesh], (40, 40), 8, 1.0, margin=3)
+    mesh = bake_mesh("floor", floor, np.eye(4), uv)
+    result = bake_uv(scene_with([floor], 1.0), [mesh], (40, 40), 8, 1.0, margin=3)
     assert np.all(result.ao[result.kind > 0] == 1.0)
     # Island [4, 36] texels: a texel is baked when its square, moved up-right by 1e-3,
     # meets the island (measured on Cycles), margin texels within 3 more (8-connected).
@@ -81,7 +86,7 @@ def test_an_open_floor_is_unoccluded_and_the_texels_follow_blenders_rule():
     on = (i + 1.001 >= 4) & (i + 0.001 <= 36)
     near = (i + 4.001 >= 4) & (i - 2.999 <= 36)
     assert np.array_equal(result.kind == 1, on[:, None] & on[None, :])
-    centres = core_bake.bake_uv(scene_with([floor], 1.0), [mesh], (40, 40), 8, 1.0, margin=0, conservative=False)
+    centres = bake_uv(scene_with([floor], 1.0), [mesh], (40, 40), 8, 1.0, margin=0, conservative=False)
     on = (i + 0.5 >= 4) & (i + 0.5 < 36)
     assert np.array_equal(centres.kind == 1, on[:, None] & on[None, :])
     assert np.array_equal(result.kind > 0, near[:, None] & near[None, :])
@@ -90,9 +95,9 @@ def test_an_open_floor_is_unoccluded_and_the_texels_follow_blenders_rule():
 def test_tiles_change_nothing_but_the_noise():
     floor, uv = grid_floor(4)
     scene = scene_with([floor, ceiling(0.3, 0.6)], 0.8)
-    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
-    whole = core_bake.bake_uv(scene, [mesh], (64, 64), 32, 0.8, margin=4, margin_type="ADJACENT_FACES")
-    tiled = core_bake.bake_uv(scene, [mesh], (64, 64), 32, 0.8, margin=4, margin_type="ADJACENT_FACES", tile=16)
+    mesh = bake_mesh("floor", floor, np.eye(4), uv)
+    whole = bake_uv(scene, [mesh], (64, 64), 32, 0.8, margin=4, margin_type="ADJACENT_FACES")
+    tiled = bake_uv(scene, [mesh], (64, 64), 32, 0.8, margin=4, margin_type="ADJACENT_FACES", tile=16)
     assert np.array_equal(whole.kind, tiled.kind)
     d, z = compare(whole.ao, whole.kind, tiled.ao, whole.kind == 1, 32)
     assert abs(z.mean()) < 4.5 / np.sqrt(z.size) and np.mean(np.abs(z) > 4.5) < 1e-3
@@ -111,9 +116,9 @@ def outline_triangles(texels):
 
 def test_island_borders_are_the_edges_no_other_triangle_shares():
     floor, uv = grid_floor(4)
-    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
+    mesh = bake_mesh("floor", floor, np.eye(4), uv)
     texels = (mesh.uv[mesh.corners] * 64).astype(np.float32)
-    border = core_bake.uv_border(texels)
+    border = uv_border(texels)
     assert np.array_equal(border, outline_triangles(texels)) and border.sum() == 14
     # A seam: the right half's UVs moved one texel apart make two islands, whose
     # facing edges are borders too.
@@ -121,22 +126,22 @@ def test_island_borders_are_the_edges_no_other_triangle_shares():
     right = texels.mean(axis=1)[:, 0] > 32
     seamed[right, :, 0] += 1.0
     expected = outline_triangles(seamed[right]), outline_triangles(seamed[~right])
-    border = core_bake.uv_border(seamed)
+    border = uv_border(seamed)
     assert np.array_equal(border[right], expected[0]) and np.array_equal(border[~right], expected[1])
     assert border.sum() > 14
     # Two copies of one layout (overlaps allowed: mirrored halves often share UVs): an
     # outline edge is met twice, by faces on the same side, so it stays a border.
-    single = core_bake.uv_border(texels)
-    assert np.array_equal(core_bake.uv_border(np.concatenate([texels, texels])), np.concatenate([single, single]))
+    single = uv_border(texels)
+    assert np.array_equal(uv_border(np.concatenate([texels, texels])), np.concatenate([single, single]))
 
 
 def test_stacked_islands_keep_their_whole_margin():
     floor, uv = grid_floor(4)
-    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
-    twin = core_bake.bake_mesh("twin", floor, np.eye(4), uv)
+    mesh = bake_mesh("floor", floor, np.eye(4), uv)
+    twin = bake_mesh("twin", floor, np.eye(4), uv)
     scene = scene_with([floor], 1.0)
-    alone = core_bake.bake_uv(scene, [mesh], (48, 48), 1, 1.0, margin=6)
-    stacked = core_bake.bake_uv(scene, [mesh, twin], (48, 48), 1, 1.0, margin=6, allow_overlap=True)
+    alone = bake_uv(scene, [mesh], (48, 48), 1, 1.0, margin=6)
+    stacked = bake_uv(scene, [mesh, twin], (48, 48), 1, 1.0, margin=6, allow_overlap=True)
     assert stacked.report["overlapping_texels"] > 0
     assert np.array_equal(alone.kind, stacked.kind) and (alone.kind == 2).sum() > 300
 
@@ -150,8 +155,8 @@ def test_a_dense_island_gets_the_margin_of_the_same_island_in_two_triangles():
     results = []
     for n in (1, 8):
         floor, uv = grid_floor(n)
-        mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
-        results.append(core_bake.bake_uv(scene_with([floor, bar], 0.5), [mesh], (50, 50), 64, 0.5, margin=4, seed=n))
+        mesh = bake_mesh("floor", floor, np.eye(4), uv)
+        results.append(bake_uv(scene_with([floor, bar], 0.5), [mesh], (50, 50), 64, 0.5, margin=4, seed=n))
     coarse, dense = results
     assert dense.report["border_triangles"] == 30 and coarse.report["border_triangles"] == 2
     assert np.array_equal(coarse.kind, dense.kind)
@@ -167,10 +172,10 @@ def test_adjacent_faces_margins_extend_across_mesh_borders():
     # reads what the extend margin reads, within the noise of two 64-ray estimates.
     bar = planar_quad("bar", [[0.4, -2, 0.15], [0.4, 2, 0.15], [0.6, 2, 0.15], [0.6, -2, 0.15]], (0.0, 0.0, -1.0))
     floor, uv = grid_floor(2)
-    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
+    mesh = bake_mesh("floor", floor, np.eye(4), uv)
     scene = scene_with([floor, bar], 0.5)
-    extend = core_bake.bake_uv(scene, [mesh], (50, 50), 64, 0.5, margin=3, margin_type="EXTEND", seed=1)
-    adjacent = core_bake.bake_uv(scene, [mesh], (50, 50), 64, 0.5, margin=3, margin_type="ADJACENT_FACES", seed=2)
+    extend = bake_uv(scene, [mesh], (50, 50), 64, 0.5, margin=3, margin_type="EXTEND", seed=1)
+    adjacent = bake_uv(scene, [mesh], (50, 50), 64, 0.5, margin=3, margin_type="ADJACENT_FACES", seed=2)
     assert (adjacent.kind[extend.kind > 0] > 0).all()
     both = (extend.kind == 2) & (adjacent.kind == 2)
     assert both.sum() > 400
@@ -182,8 +187,8 @@ def test_shared_edges_through_texel_centres_are_not_overlaps():
     # 8 x 8 quads over 0.1..0.9 of a 40-texel image: every quad diagonal runs through
     # texel centres; each centre must belong to exactly one triangle.
     floor, uv = grid_floor(8)
-    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), (uv - 0.1) / 0.8 * (32 / 40) + 4 / 40)
-    result = core_bake.bake_uv(scene_with([floor], 1.0), [mesh], (40, 40), 1, 1.0, margin=0)
+    mesh = bake_mesh("floor", floor, np.eye(4), (uv - 0.1) / 0.8 * (32 / 40) + 4 / 40)
+    result = bake_uv(scene_with([floor], 1.0), [mesh], (40, 40), 1, 1.0, margin=0)
     assert result.report["overlapping_texels"] == 0
 
 
@@ -191,22 +196,22 @@ def test_uv_problems_are_refused_with_a_clear_message():
     floor, uv = grid_floor(1)
     scene = scene_with([floor], 1.0)
     with pytest.raises(BakeError, match="no UV map"):
-        core_bake.bake_uv(scene, [core_bake.bake_mesh("floor", floor, np.eye(4), None)], (16, 16), 1, 1.0)
+        bake_uv(scene, [bake_mesh("floor", floor, np.eye(4), None)], (16, 16), 1, 1.0)
     with pytest.raises(BakeError, match="no area"):
-        core_bake.bake_uv(scene, [core_bake.bake_mesh("floor", floor, np.eye(4), np.zeros_like(uv))], (16, 16), 1, 1.0)
+        bake_uv(scene, [bake_mesh("floor", floor, np.eye(4), np.zeros_like(uv))], (16, 16), 1, 1.0)
     with pytest.raises(BakeError, match="covers no texel"):
-        core_bake.bake_uv(scene, [core_bake.bake_mesh("floor", floor, np.eye(4), uv + 2.0)], (16, 16), 1, 1.0)
+        bake_uv(scene, [bake_mesh("floor", floor, np.eye(4), uv + 2.0)], (16, 16), 1, 1.0)
     folded = uv.copy()
     folded[3] = folded[1]  # the second triangle (corners 0, 2, 3) folded onto the first (0, 1, 2)
-    bad = core_bake.bake_mesh("floor", floor, np.eye(4), folded)
+    bad = bake_mesh("floor", floor, np.eye(4), folded)
     with pytest.raises(BakeError, match="overlapping UVs"):
-        core_bake.bake_uv(scene, [bad], (16, 16), 1, 1.0)
-    assert core_bake.bake_uv(scene, [bad], (16, 16), 1, 1.0, allow_overlap=True).report["overlapping_texels"] > 0
+        bake_uv(scene, [bad], (16, 16), 1, 1.0)
+    assert bake_uv(scene, [bad], (16, 16), 1, 1.0, allow_overlap=True).report["overlapping_texels"] > 0
     with pytest.raises(BakeError, match="NaN"):
-        core_bake.bake_mesh("floor", floor, np.eye(4), np.full_like(uv, np.nan))
-    good = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
+        bake_mesh("floor", floor, np.eye(4), np.full_like(uv, np.nan))
+    good = bake_mesh("floor", floor, np.eye(4), uv)
     with pytest.raises(BakeError, match="footprint"):
-        core_bake.bake_uv(scene, [good], (16, 16), 1, 1.0, footprint=1.5)
+        bake_uv(scene, [good], (16, 16), 1, 1.0, footprint=1.5)
 
 
 def test_vertex_values_average_the_neighbourhood_instead_of_point_sampling():
@@ -217,9 +222,9 @@ def test_vertex_values_average_the_neighbourhood_instead_of_point_sampling():
     floor, uv = grid_floor(2)
     bar = planar_quad("bar", [[0.4, -2, 0.15], [0.4, 2, 0.15], [0.6, 2, 0.15], [0.6, -2, 0.15]], (0.0, 0.0, -1.0))
     scene = scene_with([floor, bar], 0.5)
-    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
-    vertex = core_bake.bake_vertices(scene, mesh, 2048, 0.5, points=64, seed=3)
-    image = core_bake.bake_uv(scene, [mesh], (160, 160), 64, 0.5, margin=0)
+    mesh = bake_mesh("floor", floor, np.eye(4), uv)
+    vertex = bake_vertices(scene, mesh, 2048, 0.5, points=64, seed=3)
+    image = bake_uv(scene, [mesh], (160, 160), 64, 0.5, margin=0)
     # Hat function of vertex (x0, y0): (1 - |x - x0|)(1 - |y - y0|) on the unit grid
     # (bilinear on quads; the triangles' hat differs, so compare on its exact weights).
     t = (np.arange(160) + 0.5) / 160
@@ -248,14 +253,14 @@ def test_corner_values_keep_sharp_creases_apart():
     normals = np.array([[0, 0, 1]] * 4 + [[1, 0, 0]] * 4, float)
     tris = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]])
     mesh = build_mesh("fold", v, corners, normals, tris)
-    bm = core_bake.bake_mesh("fold", mesh, np.eye(4), None)
+    bm = bake_mesh("fold", mesh, np.eye(4), None)
     scene = scene_with([mesh], 1.0)
-    corner = core_bake.bake_vertices(scene, bm, 2048, 1.0, domain="CORNER", points=64)
+    corner = bake_vertices(scene, bm, 2048, 1.0, domain="CORNER", points=64)
     assert corner.values.shape == (8,)
     # Noise of the difference: mostly where the 64 points fall (AO runs from 0.5 at the
     # crease upwards); its standard deviation over 20 seeds was 0.018, so 5 of them.
     assert np.allclose(corner.values[[0, 3]], corner.values[[4, 5]], atol=0.09)
-    point = core_bake.bake_vertices(scene, bm, 512, 1.0, domain="POINT", points=16)
+    point = bake_vertices(scene, bm, 512, 1.0, domain="POINT", points=16)
     assert point.values.shape == (6,)
     assert np.all((point.values > 0) & (point.values < 1))
 
@@ -452,14 +457,14 @@ def test_a_few_shared_texels_bake_from_the_last_object_and_more_than_the_limit_a
     lid = planar_quad("lid", [[3.0, -2.0, 0.05], [3.0, 2.0, 0.05], [7.0, 2.0, 0.05], [7.0, -2.0, 0.05]], (0.0, 0.0, -1.0))
     patch = planar_quad("patch", patch_at, (0.0, 0.0, 1.0))
     scene = scene_with([floor, patch, lid], 1.0)
-    floor_mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
+    floor_mesh = bake_mesh("floor", floor, np.eye(4), uv)
 
     def patch_mesh(k):
         square = np.array([[10.0, 10.0], [10.0 + k, 10.0], [10.0 + k, 10.0 + k], [10.0, 10.0 + k]]) / 40
-        return core_bake.bake_mesh("patch", patch, np.eye(4), square)
+        return bake_mesh("patch", patch, np.eye(4), square)
 
     texels = [(x, y) for y in range(10, 13) for x in range(10, 13)]
-    result = core_bake.bake_uv(scene, [floor_mesh, patch_mesh(3)], (40, 40), 8, 1.0, margin=0)
+    result = bake_uv(scene, [floor_mesh, patch_mesh(3)], (40, 40), 8, 1.0, margin=0)
     shared = result.report["shared_texels"]
     assert (shared["count"], shared["covered_texels"], shared["listed"]) == (9, 1024, 9)
     assert [(x, y) for x, y, _, _ in shared["texels"]] == texels
@@ -472,20 +477,20 @@ def test_a_few_shared_texels_bake_from_the_last_object_and_more_than_the_limit_a
     floor_only[ys, xs] = False
     assert np.all(result.ao[floor_only] == 1.0)
     # Named the other way round, the floor is last: its texels are open again.
-    swapped = core_bake.bake_uv(scene, [patch_mesh(3), floor_mesh], (40, 40), 8, 1.0, margin=0)
+    swapped = bake_uv(scene, [patch_mesh(3), floor_mesh], (40, 40), 8, 1.0, margin=0)
     assert np.all(swapped.ao[ys, xs] == 1.0)
     assert {name for _, _, name, _ in swapped.report["shared_texels"]["texels"]} == {"floor"}
     with pytest.raises(BakeError) as refused:
-        core_bake.bake_uv(scene, [floor_mesh, patch_mesh(4)], (40, 40), 8, 1.0, margin=0)
+        bake_uv(scene, [floor_mesh, patch_mesh(4)], (40, 40), 8, 1.0, margin=0)
     message = str(refused.value)
     assert "\n" not in message
     for part in ("16 of 1,024 baked texels (1.56%)", "over the 1%", "--allow-overlap", "allow_overlap=True"):
         assert part in message, message
-    allowed = core_bake.bake_uv(scene, [floor_mesh, patch_mesh(4)], (40, 40), 8, 1.0, margin=0, allow_overlap=True)
+    allowed = bake_uv(scene, [floor_mesh, patch_mesh(4)], (40, 40), 8, 1.0, margin=0, allow_overlap=True)
     assert allowed.report["shared_texels"]["count"] == 16 and allowed.warnings[0].startswith("16 of 1,024")
     # A report lists at most SHARED_TEXELS_LISTED of them (the count stays whole).
-    monkeypatch.setattr(core_bake, "SHARED_TEXELS_LISTED", 5)
-    capped = core_bake.bake_uv(scene, [floor_mesh, patch_mesh(3)], (40, 40), 1, 1.0, margin=0)
+    monkeypatch.setattr(coverage, "SHARED_TEXELS_LISTED", 5)
+    capped = bake_uv(scene, [floor_mesh, patch_mesh(3)], (40, 40), 1, 1.0, margin=0)
     assert capped.report["shared_texels"]["count"] == 9 and len(capped.report["shared_texels"]["texels"]) == 5
     assert capped.report["shared_texels"]["listed"] == 5
 
@@ -565,7 +570,7 @@ def test_a_smart_uv_layout_bakes_with_a_warning_and_matches_cycles():
     scene, name = bake_scenes.smart_uv()
     result, _ = bake.bake_uv([name], (size, size), samples, margin=0, seed=1)
     shared = result.report["shared_texels"]
-    assert shared["count"] > 20 and shared["share"] <= core_bake.SHARED_TEXELS_LIMIT
+    assert shared["count"] > 20 and shared["share"] <= SHARED_TEXELS_LIMIT
     assert len(result.warnings) == 1 and result.warnings[0].startswith(f"{shared['count']:,} of {shared['covered_texels']:,}")
     assert_shared_texels_follow_the_rule(shared, name, size)
     kind = result.kind
@@ -653,7 +658,7 @@ def test_cli_bakes_shared_texels_with_a_warning_and_refuses_stacked_uvs(tmp_path
     assert run.returncode == 0, run.stderr
     report = json.loads((tmp_path / "touching.json").read_text())
     shared = report["shared_texels"]
-    assert 0 < shared["count"] == len(shared["texels"]) and shared["share"] <= core_bake.SHARED_TEXELS_LIMIT
+    assert 0 < shared["count"] == len(shared["texels"]) and shared["share"] <= SHARED_TEXELS_LIMIT
     assert f"gilayers: warning: {shared['count']:,} of {shared['covered_texels']:,} baked texels" in run.stderr
     assert report["warnings"] and all(f >= 0 for _, _, _, f in shared["texels"])
     out = tmp_path / "stacked.png"

@@ -1,6 +1,7 @@
-"""Denoised bakes (``denoise="fast"``, ``gi_layers/core/bake_denoise.py``): closer to a
-converged bake than the raw one at the same samples, islands never mixed, UV seams
-invisible, margins filled from the denoised texels, vertex bakes smoothed on the mesh.
+"""Denoised bakes (``denoise="fast"``, ``gi_layers/core/bake/uv_denoise.py``, ``margin.py``
+and ``vertex_denoise.py``): closer to a converged bake than the raw one at the same
+samples, islands never mixed, UV seams invisible, margins filled from the denoised
+texels, vertex bakes smoothed on the mesh.
 
 References are raw bakes of the same scene at many samples (unbiased, so the
 denoiser's error against them is its noise plus the bias it adds).
@@ -12,9 +13,11 @@ import json
 import numpy as np
 import pytest
 
-from gi_layers.core import bake as core_bake
-from gi_layers.core import bake_denoise
-from gi_layers.core.bake import BakeError
+from gi_layers.core.bake import uv_denoise
+from gi_layers.core.bake.errors import BakeError
+from gi_layers.core.bake.mesh import bake_mesh
+from gi_layers.core.bake.uv import bake_uv
+from gi_layers.core.bake.vertex import bake_vertices
 from gi_layers.core.scene import build_mesh
 from tests.synthetic import planar_quad
 from tests.test_bake import gilayers, grid_floor, scene_with
@@ -68,10 +71,10 @@ def seam_sides(result):
 def test_a_denoised_bake_is_much_closer_to_a_converged_one_and_unbiased(monkeypatch):
     floor, uv = grid_floor(4)
     scene = scene_with([floor, bar()], 0.5)
-    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
-    reference = core_bake.bake_uv(scene, [mesh], (128, 128), 1024, 0.5, margin=0, seed=9)
-    raw = core_bake.bake_uv(scene, [mesh], (128, 128), 4, 0.5, margin=0, seed=1)
-    denoised = core_bake.bake_uv(scene, [mesh], (128, 128), 4, 0.5, margin=0, seed=1, denoise="fast")
+    mesh = bake_mesh("floor", floor, np.eye(4), uv)
+    reference = bake_uv(scene, [mesh], (128, 128), 1024, 0.5, margin=0, seed=9)
+    raw = bake_uv(scene, [mesh], (128, 128), 4, 0.5, margin=0, seed=1)
+    denoised = bake_uv(scene, [mesh], (128, 128), 4, 0.5, margin=0, seed=1, denoise="fast")
     inside = reference.kind == 1
     assert np.array_equal(denoised.kind, raw.kind)
     raw_error = np.abs(raw.ao - reference.ao)[inside].mean()
@@ -85,9 +88,9 @@ def test_a_denoised_bake_is_much_closer_to_a_converged_one_and_unbiased(monkeypa
                                                        - np.mean(raw.ao[inside], dtype=np.float64)), abs=1e-5)
     assert raw.report["denoise"] == {"mode": "off"}
     # Denoised in 16-texel tiles, each with its apron of the reach: the very same image.
-    tiles = bake_denoise._tiles
-    monkeypatch.setattr(bake_denoise, "_tiles", lambda size, tile: tiles(size, 16))
-    tiled = core_bake.bake_uv(scene, [mesh], (128, 128), 4, 0.5, margin=0, seed=1, denoise="fast")
+    tiles = uv_denoise.image_tiles
+    monkeypatch.setattr(uv_denoise, "image_tiles", lambda size, tile: tiles(size, 16))
+    tiled = bake_uv(scene, [mesh], (128, 128), 4, 0.5, margin=0, seed=1, denoise="fast")
     assert np.array_equal(tiled.ao, denoised.ao)
 
 
@@ -101,11 +104,11 @@ def test_islands_side_by_side_in_the_image_never_mix():
     lid = planar_quad("lid", [[3, -2, 0.3], [3, 2, 0.3], [7, 2, 0.3], [7, -2, 0.3]], (0.0, 0.0, -1.0))
     scene = scene_with([open_quad, covered, lid], 1.0)
     square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
-    meshes = [core_bake.bake_mesh("open", open_quad, np.eye(4), [0.1, 0.2] + square * [0.4, 0.6]),
-              core_bake.bake_mesh("covered", covered, np.eye(4), [0.5, 0.2] + square * [0.4, 0.6])]
+    meshes = [bake_mesh("open", open_quad, np.eye(4), [0.1, 0.2] + square * [0.4, 0.6]),
+              bake_mesh("covered", covered, np.eye(4), [0.5, 0.2] + square * [0.4, 0.6])]
     size = (64, 64)
-    reference = core_bake.bake_uv(scene, meshes, size, 1024, 1.0, margin=0, seed=9)
-    denoised = core_bake.bake_uv(scene, meshes, size, 4, 1.0, margin=0, seed=1, denoise="fast")
+    reference = bake_uv(scene, meshes, size, 1024, 1.0, margin=0, seed=9)
+    denoised = bake_uv(scene, meshes, size, 4, 1.0, margin=0, seed=1, denoise="fast")
     inside = denoised.kind == 1
     left = inside & (np.arange(64) < 32)[None, :]
     right = inside & (np.arange(64) >= 32)[None, :]
@@ -128,14 +131,14 @@ def test_a_seam_of_one_surface_shows_no_step(monkeypatch):
     # (measured: 0.043 against noise 0.011; with the links 0.002 and 0.003).
     floor, uv = seam_floor()
     scene = wall_scene(floor)
-    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
+    mesh = bake_mesh("floor", floor, np.eye(4), uv)
     size = (SEAM_SIZE, SEAM_SIZE)
-    reference = core_bake.bake_uv(scene, [mesh], size, 2048, 1.0, margin=0, seed=9)
+    reference = bake_uv(scene, [mesh], size, 2048, 1.0, margin=0, seed=9)
     left, right = seam_sides(reference)
     true_step = float(np.mean(right - left))
 
     def seam_error(seed):
-        result = core_bake.bake_uv(scene, [mesh], size, 4, 1.0, margin=0, seed=seed, denoise="fast")
+        result = bake_uv(scene, [mesh], size, 4, 1.0, margin=0, seed=seed, denoise="fast")
         a, b = seam_sides(result)
         return float(np.mean(b - a)) - true_step, result
 
@@ -148,7 +151,7 @@ def test_a_seam_of_one_surface_shows_no_step(monkeypatch):
     assert 0.001 < noise < 0.03
     assert all(abs(e) < noise for e in errors), (errors, noise)
 
-    monkeypatch.setattr(bake_denoise.UVDenoiser, "link_seams", lambda self, canvas: iter(()))
+    monkeypatch.setattr(uv_denoise.UVDenoiser, "link_seams", lambda self, canvas: iter(()))
     unlinked, result = seam_error(1)
     assert result.report["denoise"]["seam_links"] == 0
     assert abs(unlinked) > 3 * noise, (unlinked, noise)
@@ -160,9 +163,9 @@ def test_margins_are_filled_from_the_denoised_texels_as_their_type_prescribes():
     # texels 4..40, and a margin texel's nearest island texel is itself clamped into them.
     floor, uv = grid_floor(2)
     scene = scene_with([floor, bar()], 0.5)
-    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
-    raw = core_bake.bake_uv(scene, [mesh], (45, 45), 4, 0.5, margin=3, seed=1)
-    result = core_bake.bake_uv(scene, [mesh], (45, 45), 4, 0.5, margin=3, seed=1, denoise="fast")
+    mesh = bake_mesh("floor", floor, np.eye(4), uv)
+    raw = bake_uv(scene, [mesh], (45, 45), 4, 0.5, margin=3, seed=1)
+    result = bake_uv(scene, [mesh], (45, 45), 4, 0.5, margin=3, seed=1, denoise="fast")
     assert np.array_equal(result.kind, raw.kind)
     assert result.report["margin"] == 3 and result.report["margin_type"] == "EXTEND"
     ys, xs = np.nonzero(result.kind == 1)
@@ -179,8 +182,8 @@ def test_margins_are_filled_from_the_denoised_texels_as_their_type_prescribes():
     # quad, which the map leaves for the rows within i's distance above a quad's lower edge.
     floor, uv = seam_floor()
     scene = wall_scene(floor)
-    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
-    result = core_bake.bake_uv(scene, [mesh], (SEAM_SIZE, SEAM_SIZE), 4, 1.0, margin=4, margin_type="ADJACENT_FACES",
+    mesh = bake_mesh("floor", floor, np.eye(4), uv)
+    result = bake_uv(scene, [mesh], (SEAM_SIZE, SEAM_SIZE), 4, 1.0, margin=4, margin_type="ADJACENT_FACES",
                                seed=1, denoise="fast")
     assert result.report["margin_type"] == "ADJACENT_FACES"
     rows = np.arange(14, 116)  # the island's rows but its end quads' lower edges
@@ -193,7 +196,7 @@ def test_margins_are_filled_from_the_denoised_texels_as_their_type_prescribes():
         assert np.all(result.kind[SEAM_SIZE - 1 - within, source] == 1)
         assert np.array_equal(result.ao[within, i], result.ao[SEAM_SIZE - 1 - within, source])
     # and a denoised margin is no noisier than the island it copies
-    raw = core_bake.bake_uv(scene, [mesh], (SEAM_SIZE, SEAM_SIZE), 4, 1.0, margin=4, margin_type="ADJACENT_FACES",
+    raw = bake_uv(scene, [mesh], (SEAM_SIZE, SEAM_SIZE), 4, 1.0, margin=4, margin_type="ADJACENT_FACES",
                             seed=1)
     margin = result.kind == 2
     assert np.std(np.diff(result.ao[rows, LEFT_COLUMN + 2])) < np.std(np.diff(raw.ao[rows, LEFT_COLUMN + 2])) / 3
@@ -203,10 +206,10 @@ def test_margins_are_filled_from_the_denoised_texels_as_their_type_prescribes():
 def test_vertex_bakes_are_smoothed_along_the_mesh():
     floor, uv = grid_floor(24)
     scene = scene_with([floor, bar()], 0.5)
-    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
-    reference = core_bake.bake_vertices(scene, mesh, 65536, 0.5, points=256, seed=9)
-    raw = core_bake.bake_vertices(scene, mesh, 16, 0.5, seed=1)
-    denoised = core_bake.bake_vertices(scene, mesh, 16, 0.5, seed=1, denoise="fast")
+    mesh = bake_mesh("floor", floor, np.eye(4), uv)
+    reference = bake_vertices(scene, mesh, 65536, 0.5, points=256, seed=9)
+    raw = bake_vertices(scene, mesh, 16, 0.5, seed=1)
+    denoised = bake_vertices(scene, mesh, 16, 0.5, seed=1, denoise="fast")
     raw_error = np.abs(raw.values - reference.values).mean()
     error = denoised.values - reference.values
     # Measured: 0.029 raw, 0.012 denoised.
@@ -218,20 +221,20 @@ def test_vertex_bakes_are_smoothed_along_the_mesh():
     # An open floor stays exactly 1, per vertex and per corner.
     open_scene = scene_with([floor], 0.5)
     for domain in ("POINT", "CORNER"):
-        assert np.all(core_bake.bake_vertices(open_scene, mesh, 4, 0.5, domain=domain, denoise="fast").values == 1.0)
+        assert np.all(bake_vertices(open_scene, mesh, 4, 0.5, domain=domain, denoise="fast").values == 1.0)
 
 
 def test_bad_denoise_settings_are_refused_in_one_line():
     floor, uv = grid_floor(1)
     scene = scene_with([floor], 1.0)
-    mesh = core_bake.bake_mesh("floor", floor, np.eye(4), uv)
+    mesh = bake_mesh("floor", floor, np.eye(4), uv)
     for kwargs, message in (({"denoise": "smooth"}, "denoise must be one of off, fast, got 'smooth'"),
                             ({"denoise": "quality"}, "not available for bakes"),
                             ({"denoise": "fast", "denoise_iterations": 0}, "iterations must be a whole number 1..6"),
                             ({"denoise": "fast", "denoise_iterations": 7}, "iterations must be a whole number 1..6"),
                             ({"denoise": "fast", "denoise_iterations": 2.5}, "iterations must be a whole number")):
-        for bake in (functools.partial(core_bake.bake_uv, scene, [mesh], (16, 16), 1, 1.0, **kwargs),
-                     functools.partial(core_bake.bake_vertices, scene, mesh, 1, 1.0, **kwargs)):
+        for bake in (functools.partial(bake_uv, scene, [mesh], (16, 16), 1, 1.0, **kwargs),
+                     functools.partial(bake_vertices, scene, mesh, 1, 1.0, **kwargs)):
             with pytest.raises(BakeError, match=message) as info:
                 bake()
             assert "\n" not in str(info.value)
@@ -263,13 +266,13 @@ def test_the_cli_and_the_operator_denoise_bakes(tmp_path, monkeypatch):
     assert not (tmp_path / "x.png").exists()
 
     runs = []
-    original = bake_denoise.UVDenoiser.run
+    original = uv_denoise.UVDenoiser.run
 
     def counted(self):
         runs.append(self.iterations)
         return (yield from original(self))
 
-    monkeypatch.setattr(bake_denoise.UVDenoiser, "run", counted)
+    monkeypatch.setattr(uv_denoise.UVDenoiser, "run", counted)
     gi_layers.register()
     try:
         for ob in bpy.context.view_layer.objects:
@@ -298,8 +301,8 @@ def test_a_layout_of_thousands_of_tiny_islands_is_refused_in_one_line():
                       np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]]))
     uv = verts[corners][:, :2]
     scene = scene_with([mesh], 0.5)
-    baked = core_bake.bake_mesh("tiles", mesh, np.eye(4), uv)
-    assert core_bake.bake_uv(scene, [baked], (128, 128), 1, 0.5, margin=0).report["texels_inside"] > 0
+    baked = bake_mesh("tiles", mesh, np.eye(4), uv)
+    assert bake_uv(scene, [baked], (128, 128), 1, 0.5, margin=0).report["texels_inside"] > 0
     with pytest.raises(BakeError, match=r"canvas of \d+x\d+ texels, \d+x the image \(1,600 UV islands") as error:
-        core_bake.bake_uv(scene, [baked], (128, 128), 1, 0.5, margin=0, denoise="fast")
+        bake_uv(scene, [baked], (128, 128), 1, 0.5, margin=0, denoise="fast")
     assert "\n" not in str(error.value)

@@ -1,9 +1,12 @@
 """The pass graph runs exactly what a request depends on."""
 
+from dataclasses import FrozenInstanceError, dataclass
+
 import pytest
 
 from gi_layers.core.errors import GILayersError
-from gi_layers.core.graph import LayerSpec, Pass, PassGraph
+from gi_layers.core.graph import Frame, LayerSpec, Pass, PassGraph
+from gi_layers.core.params import Param, PassSettings
 from gi_layers.core.passes import GRAPH
 
 
@@ -40,3 +43,26 @@ def test_cycles_are_detected():
     graph = PassGraph([_pass("a", needs=("y",), makes=("x",), layers=(spec,)), _pass("b", needs=("x",), makes=("y",))])
     with pytest.raises(ValueError, match="cycle"):
         graph.plan(["x"])
+
+
+@dataclass(frozen=True)
+class _StepSettings(PassSettings):
+    steps: int
+    radius: float
+
+
+def test_settings_are_typed_as_their_parameters_whatever_the_preset_wrote():
+    # A preset may write 2 for a float parameter; the settings field is still a float.
+    step = type("step", (Pass,), {"name": "step", "parameters": {"steps": Param(4, 1, 8), "radius": Param(1.0)},
+                                  "presets": {"medium": {"radius": 2}}, "Settings": _StepSettings})
+    settings = step.settings(Frame(scene=None, settings={"step.steps": "6"}))
+    assert settings == _StepSettings(steps=6, radius=2.0) and type(settings.radius) is float
+    with pytest.raises(FrozenInstanceError):
+        settings.steps = 7
+
+
+@pytest.mark.parametrize("parameters", [{"steps": Param(4)}, {"steps": Param(4.0), "radius": Param(1.0)},
+                                        {"steps": Param(4), "radius": Param(1.0), "seed": Param(0)}])
+def test_a_settings_class_that_disagrees_with_the_parameters_is_a_definition_error(parameters):
+    with pytest.raises(ValueError, match="_StepSettings"):
+        PassGraph([type("step", (Pass,), {"name": "step", "parameters": parameters, "Settings": _StepSettings})])

@@ -17,7 +17,8 @@ import pytest
 from gi_layers.core import gl
 from gi_layers.core.camera import Camera
 from gi_layers.core.raytrace import grid as grid_module
-from gi_layers.core.raytrace.gpu import NO_HIT, GridTextures, trace_rays
+from gi_layers.core.gpu_layout import NO_TRIANGLE
+from gi_layers.core.raytrace.gpu import GridTextures, trace_rays
 from gi_layers.core.raytrace.grid import GridMemoryError, build, radix_argsort
 from gi_layers.core.raytrace.triangles import Triangles, flatten
 from gi_layers.core.scene import SceneArrays
@@ -66,7 +67,7 @@ def brute_force(vertices, origins, directions, tmin=0.0, tmax=np.inf):
     tmin = np.broadcast_to(np.asarray(tmin, np.float64), (n,))
     tmax = np.broadcast_to(np.asarray(tmax, np.float64), (n,))
     best_t = np.full(n, np.inf)
-    best_tri = np.full(n, NO_HIT, np.uint32)
+    best_tri = np.full(n, NO_TRIANGLE, np.uint32)
     near_t = np.full(n, np.inf)  # nearest "almost hit": within the margin of an edge, inside or out
     second_t = np.full(n, np.inf)
     cosine = np.ones(n)
@@ -97,7 +98,7 @@ def brute_force(vertices, origins, directions, tmin=0.0, tmax=np.inf):
         rows = np.arange(th.shape[0])
         first = th[rows, order[:, 0]]
         best_t[s:s + chunk] = first
-        best_tri[s:s + chunk] = np.where(np.isfinite(first), order[:, 0], NO_HIT)
+        best_tri[s:s + chunk] = np.where(np.isfinite(first), order[:, 0], NO_TRIANGLE)
         normal = np.cross(e1, e2)[order[:, 0]]
         cosine[s:s + chunk] = np.abs((normal * dd[:, 0]).sum(-1)) / (
             np.linalg.norm(normal, axis=-1) * np.linalg.norm(dd[:, 0], axis=-1))
@@ -121,7 +122,7 @@ def assert_matches(hits, expected, min_robust=0.9, label=""):
     wrong = np.flatnonzero(r & (hits.triangle != tri))
     assert wrong.size == 0, f"{label}: {wrong.size} rays hit another triangle, e.g. ray {wrong[:5]}: " \
         f"got {hits.triangle[wrong[:5]]}, expected {tri[wrong[:5]]}"
-    found = r & (tri != NO_HIT)
+    found = r & (tri != NO_TRIANGLE)
     error = np.abs(hits.t.astype(np.float64) - t)
     bad = np.flatnonzero(found & ~(error <= tolerance))
     assert bad.size == 0, f"{label}: {bad.size} hit distances off, e.g. rays {bad[:5]}: got {hits.t[bad[:5]]}, " \
@@ -157,7 +158,7 @@ def test_random_soups_match_the_brute_force(density):
     o, d = random_rays(rng, 6000)
     hits = trace_both(tex, o, d)
     expected = brute_force(tris.vertices, o, d)
-    assert 0.2 < (expected[1] != NO_HIT).mean() < 0.95  # both hits and misses are exercised
+    assert 0.2 < (expected[1] != NO_TRIANGLE).mean() < 0.95  # both hits and misses are exercised
     assert_matches(hits, expected, label=f"density {density}")
     # uv are the barycentric weights of v1 and v2: the hit point is on the ray.
     h = np.flatnonzero(hits.hit)
@@ -182,7 +183,7 @@ def test_ranges_and_any_hit_match_the_brute_force():
     assert np.all(nearest.t[~nearest.hit] == tmax[~nearest.hit])
     any_hit = trace_both(tex, o, d, tmin, tmax, any_hit=True)
     robust = expected[2]
-    np.testing.assert_array_equal(any_hit.hit[robust], expected[1][robust] != NO_HIT)
+    np.testing.assert_array_equal(any_hit.hit[robust], expected[1][robust] != NO_TRIANGLE)
     # Any hit may be any triangle the ray really meets in its range.
     h = np.flatnonzero(any_hit.hit & robust)
     for i in h[:400]:
@@ -725,12 +726,6 @@ def test_unknown_trace_mode_is_refused():
     release(tex)
 
 
-def test_module_constants_agree_with_the_shader():
-    from gi_layers.core.raytrace import gpu
-
-    text = (gl.SHADER_DIR / "raytrace" / "grid.glsl").read_text()
-    assert f"#define GRID_REF_ROW_BITS {gpu.REF_ROW_BITS}" in text
-    assert f"#define GRID_TRI_ROW_BITS {gpu.TRI_ROW_BITS}" in text
-    assert f"#define GRID_LEAF_ROW_BITS {gpu.LEAF_ROW_BITS}" in text
+def test_grid_sizes_fit_the_shaders_10_bit_packing():
     assert grid_module.MAX_CELLS_PER_AXIS <= 1024  # stages.glsl packs a cell in 3 x 10 bits
     assert grid_module.MAX_LEAF_CELLS_PER_AXIS < 1024  # grid.glsl packs a leaf grid's size in 3 x 10 bits

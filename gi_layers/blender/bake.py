@@ -6,7 +6,7 @@ The UVs are read inside extraction's render-mode evaluation (``extract(visit=...
 so the baked triangles are exactly those the grid holds (render subdivision levels
 and modifiers included) and no UV is read for objects that are not baked. The scene
 needs no camera: extraction runs with an identity "camera", so instance matrices come
-out object -> world in float64, and ``core.bake.in_frame`` re-centres them.
+out object -> world in float64, and ``core.bake.frame.in_frame`` re-centres them.
 """
 
 from __future__ import annotations
@@ -17,8 +17,12 @@ from dataclasses import dataclass
 import bpy
 import numpy as np
 
-from ..core import bake as core_bake
-from ..core.bake import BakeError, BakeMesh
+from ..core.bake import uv as uv_bake
+from ..core.bake import vertex as vertex_bake
+from ..core.bake.denoise_settings import check_denoise
+from ..core.bake.errors import BakeError
+from ..core.bake.frame import frame_of, in_frame
+from ..core.bake.mesh import BakeMesh, bake_mesh
 from ..core.camera import Camera
 from ..core.scene import SceneArrays
 from .extract import GEOMETRY_TYPES, extract, mesh_arrays
@@ -124,18 +128,18 @@ def prepare(names: list[str], scene=None, view_layer=None, uv_map: str | None = 
         if p.size == 0:
             raise BakeError(f"object {arrays.name!r} has no vertices")
         boxes.append((p.min(axis=0), p.max(axis=0)))
-    world_to_frame = core_bake.frame_of(boxes)
-    meshes = [core_bake.bake_mesh(name, arrays, world_to_frame @ matrix, uv, offset, faces)
+    world_to_frame = frame_of(boxes)
+    meshes = [bake_mesh(name, arrays, world_to_frame @ matrix, uv, offset, faces)
               for name, (arrays, uv, matrix, offset, faces) in read.items()]
     if distance is None:
         distance = world.ao_distance
-    return BakeInputs(core_bake.in_frame(world, world_to_frame), meshes, world_to_frame, float(distance), seconds)
+    return BakeInputs(in_frame(world, world_to_frame), meshes, world_to_frame, float(distance), seconds)
 
 
 # -- results into Blender ------------------------------------------------------------------------
 
 
-def store_image(result: core_bake.UVBakeResult, name: str):
+def store_image(result: uv_bake.UVBakeResult, name: str):
     """The bake as a float image datablock ``name`` (replaced if it exists), Non-Color."""
     h, w = result.ao.shape
     image = bpy.data.images.get(name)
@@ -150,7 +154,7 @@ def store_image(result: core_bake.UVBakeResult, name: str):
     return image
 
 
-def store_colors(object_name: str, result: core_bake.VertexBakeResult, attribute: str = "AO"):
+def store_colors(object_name: str, result: vertex_bake.VertexBakeResult, attribute: str = "AO"):
     """The bake as a float colour attribute on the object's mesh (replaced if it exists)."""
     ob = bpy.data.objects[object_name]
     mesh = ob.data
@@ -173,13 +177,13 @@ def bake_uv(names: list[str], size, samples: int = 128, distance: float | None =
             uv_map: str | None = None, image_name: str | None = None, progress=None, denoise: str = "off",
             denoise_iterations: int = 4, **options):
     """Bake AO of ``names`` (all into one image) and store it as a datablock;
-    returns (result, image). ``denoise``: "off" or "fast" (``core.bake_denoise``),
+    returns (result, image). ``denoise``: "off" or "fast" (``core.bake.uv_denoise``),
     checked before the scene is read."""
-    core_bake.check_denoise(denoise, denoise_iterations)
+    check_denoise(denoise, denoise_iterations)
     inputs = prepare(names, scene, view_layer, uv_map, True, distance)
     options = {**RASTER_RULES, **options}
-    result = core_bake.bake_uv(inputs.scene, inputs.meshes, size, samples, inputs.distance, progress,
-                               denoise=denoise, denoise_iterations=denoise_iterations, **options)
+    result = uv_bake.bake_uv(inputs.scene, inputs.meshes, size, samples, inputs.distance, progress,
+                             denoise=denoise, denoise_iterations=denoise_iterations, **options)
     result.report["extraction_seconds"] = inputs.extraction_seconds
     image = store_image(result, image_name or f"{names[0]}_AO")
     return result, image
@@ -188,10 +192,11 @@ def bake_uv(names: list[str], size, samples: int = 128, distance: float | None =
 def bake_vertices(name: str, samples: int = 128, distance: float | None = None, scene=None, view_layer=None,
                   domain: str = "POINT", attribute: str = "AO", progress=None, denoise: str = "off",
                   denoise_iterations: int = 4, **options):
-    core_bake.check_denoise(denoise, denoise_iterations)
+    check_denoise(denoise, denoise_iterations)
     inputs = prepare([name], scene, view_layer, None, False, distance)
-    result = core_bake.bake_vertices(inputs.scene, inputs.meshes[0], samples, inputs.distance, progress,
-                                     domain=domain, denoise=denoise, denoise_iterations=denoise_iterations, **options)
+    result = vertex_bake.bake_vertices(inputs.scene, inputs.meshes[0], samples, inputs.distance, progress,
+                                       domain=domain, denoise=denoise, denoise_iterations=denoise_iterations,
+                                       **options)
     result.report["extraction_seconds"] = inputs.extraction_seconds
     store_colors(name, result, attribute)
     return result

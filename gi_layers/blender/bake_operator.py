@@ -1,7 +1,7 @@
 """The bake sub-panel's operator: AO of the selected objects into an image or a colour
 attribute, with progress and cancel.
 
-Modal: the bake is a generator (``core.bake.iter_bake_uv`` / ``iter_bake_vertices``)
+Modal: the bake is a generator (``core.bake.uv.iter_bake_uv`` / ``vertex.iter_bake_vertices``)
 advanced one tile-pass per timer tick on Blender's main thread (the OpenGL context
 belongs to it), so the UI stays responsive, the progress bar moves and Esc or right
 click stop it between steps; nothing is written unless the bake finished.
@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import bpy
 
-from ..core import bake as core_bake
-from ..core import bake_denoise
+from ..core.bake import denoise_settings
+from ..core.bake.coverage import SHARED_TEXELS_LIMIT
+from ..core.bake.uv import iter_bake_uv
+from ..core.bake.vertex import iter_bake_vertices
 from ..core.errors import GILayersError
 from . import bake, classes
 
@@ -39,7 +41,7 @@ class GILayersBakeSettings(bpy.types.PropertyGroup):
     uv_map: bpy.props.StringProperty(name="UV Map", default="", description="UV map to bake through (empty: the active one)")
     allow_overlap: bpy.props.BoolProperty(
         name="Allow Overlap", default=False,
-        description=(f"Bake stacked or mirrored UV layouts too (more than {core_bake.SHARED_TEXELS_LIMIT:.0%} of the texels "
+        description=(f"Bake stacked or mirrored UV layouts too (more than {SHARED_TEXELS_LIMIT:.0%} of the texels "
                      "covered by two faces; fewer are always baked, with a warning): each such texel is baked from "
                      "the last face covering it"))
     denoise: bpy.props.EnumProperty(
@@ -48,8 +50,8 @@ class GILayersBakeSettings(bpy.types.PropertyGroup):
                                                 "islands; the margin is filled from the denoised texels")],
         default="off")
     denoise_iterations: bpy.props.IntProperty(
-        name="Iterations", default=4, min=1, max=bake_denoise.MAX_ITERATIONS,
-        description=f"Fast denoiser: a-trous levels for images (4 reach {bake_denoise.reach(4)} texels), "
+        name="Iterations", default=4, min=1, max=denoise_settings.MAX_ITERATIONS,
+        description=f"Fast denoiser: a-trous levels for images (4 reach {denoise_settings.reach(4)} texels), "
                     "rings of neighbours for vertices")
     domain: bpy.props.EnumProperty(name="Domain", items=[("POINT", "Vertex", ""), ("CORNER", "Face Corner", "")], default="POINT")
     attribute: bpy.props.StringProperty(name="Attribute", default="AO")
@@ -78,10 +80,10 @@ class GI_LAYERS_OT_bake_ao(bpy.types.Operator):
         try:
             if settings.target == "IMAGE":
                 inputs = bake.prepare(names, context.scene, context.view_layer, settings.uv_map or None, True, distance)
-                steps = core_bake.iter_bake_uv(inputs.scene, inputs.meshes, (settings.size, settings.size), settings.samples,
-                                               inputs.distance, margin=settings.margin, margin_type=settings.margin_type,
-                                               allow_overlap=settings.allow_overlap, denoise=settings.denoise,
-                                               denoise_iterations=settings.denoise_iterations, **bake.RASTER_RULES)
+                steps = iter_bake_uv(inputs.scene, inputs.meshes, (settings.size, settings.size), settings.samples,
+                                     inputs.distance, margin=settings.margin, margin_type=settings.margin_type,
+                                     allow_overlap=settings.allow_overlap, denoise=settings.denoise,
+                                     denoise_iterations=settings.denoise_iterations, **bake.RASTER_RULES)
                 image_name = settings.image_name or f"{names[0]}_AO"
 
                 def finish(result):
@@ -107,9 +109,9 @@ class GI_LAYERS_OT_bake_ao(bpy.types.Operator):
         def chain():
             for index, name in enumerate(names):
                 inputs = bake.prepare([name], context.scene, context.view_layer, None, False, distance)
-                steps = core_bake.iter_bake_vertices(inputs.scene, inputs.meshes[0], settings.samples, inputs.distance,
-                                                     domain=settings.domain, denoise=settings.denoise,
-                                                     denoise_iterations=settings.denoise_iterations)
+                steps = iter_bake_vertices(inputs.scene, inputs.meshes[0], settings.samples, inputs.distance,
+                                           domain=settings.domain, denoise=settings.denoise,
+                                           denoise_iterations=settings.denoise_iterations)
                 results[name] = yield from _scaled(steps, index, len(names))
             return results
 

@@ -28,7 +28,9 @@ import numpy as np
 
 from . import gl
 from .errors import GILayersError
-from .params import Param, resolve
+from .gl_objects import GLObjects
+from .params import Param, PassSettings, resolve
+from .readback import texture_rows
 
 MODES = ("off", "fast", "quality")
 DENOISE_PARAMETERS = {
@@ -36,6 +38,15 @@ DENOISE_PARAMETERS = {
                      "or quality (Open Image Denoise, in Blender)", choices=MODES),
     "denoise_iterations": Param(4, 1, 8, "fast denoiser: a-trous levels (the support doubles per level: 4 spans 61 texels)"),
 }
+
+
+@dataclass(frozen=True)
+class DenoiseSettings(PassSettings):
+    """``DENOISE_PARAMETERS``, which every ray-traced layer has."""
+
+    denoise: str
+    denoise_iterations: int
+
 
 # The luminance stop's width per a-trous level, in standard deviations of the local
 # noise (SVGF's sigma_l = 4); 0: none; the last entry repeats. None on the first two
@@ -84,71 +95,47 @@ def camera_footprint(camera, size: tuple[int, int]) -> Footprint:
     return Footprint(0.0, per_pixel)
 
 
-def _target(size):
-    ctx = gl.context()
-    tex = ctx.texture(size, 4, dtype="f4")
-    tex.filter = (ctx.NEAREST, ctx.NEAREST)
-    return tex, ctx.framebuffer(color_attachments=[tex])
-
-
-def atrous_texture(signal, components: int, guides: dict, size: tuple[int, int], footprint: Footprint,
-                   iterations: int, luminance_stops: tuple[float, ...] = LUMINANCE_STOPS):
+def atrous_texture(owner: GLObjects, signal, components: int, guides: dict, size: tuple[int, int],
+                   footprint: Footprint, iterations: int, luminance_stops: tuple[float, ...] = LUMINANCE_STOPS):
     """The fast denoiser on the GPU: ``signal`` a texture holding the layer in r (one
     component) or rgb (three), ``guides`` the ``u_surface_position`` and
-    ``u_surface_normal`` textures of the same size. Returns (RGBA32F texture: rgb the
-    denoised signal, a its remaining variance; a function releasing it).
-    ``luminance_stops``: per level, as ``LUMINANCE_STOPS`` (the last repeats)."""
-    targets = [_target(size), _target(size)]
-
-    def release():
-        for tex, fbo in targets:
-            fbo.release()
-            tex.release()
-
-    try:
-        textures = {"u_surface_position": guides["u_surface_position"], "u_surface_normal": guides["u_surface_normal"]}
-        uniforms = footprint.uniforms()
-        # A schedule with no stop on its first level lets that level estimate the
-        # variance itself; otherwise the variance pass comes first (atrous.frag).
-        estimate = luminance_stops[0] == 0.0
-        source, source_components, written = signal, int(components), 0
-        if not estimate:
-            gl.fullscreen("denoise/variance.frag", targets[0][1], {"u_signal": signal, **textures},
-                          {**uniforms, "u_components": source_components})
-            source, source_components, written = targets[0][0], 3, 1
-        for level in range(int(iterations)):
-            tex, fbo = targets[written % 2]
-            gl.fullscreen("denoise/atrous.frag", fbo, {"u_signal": source, **textures},
-                          {**uniforms, "u_step": 1 << level, "u_components": source_components,
-                           "u_sigma_luminance": luminance_stops[min(level, len(luminance_stops) - 1)],
-                           "u_estimate_variance": estimate and level == 0})
-            source, source_components, written = tex, 3, written + 1
-    except Exception:
-        release()
-        raise
-    return source, release
+    ``u_surface_normal`` textures of the same size. Returns an RGBA32F texture: rgb the
+    denoised signal, a its remaining variance; it and the levels before it are
+    ``owner``'s. ``luminance_stops``: per level, as ``LUMINANCE_STOPS`` (the last repeats)."""
+    targets = [owner.target(size, 4), owner.target(size, 4)]
+    textures = {"u_surface_position": guides["u_surface_position"], "u_surface_normal": guides["u_surface_normal"]}
+    uniforms = footprint.uniforms()
+    # A schedule with no stop on its first level lets that level estimate the
+    # variance itself; otherwise the variance pass comes first (atrous.frag).
+    estimate = luminance_stops[0] == 0.0
+    source, source_components, written = signal, int(components), 0
+    if not estimate:
+        gl.fullscreen("denoise/variance.frag", targets[0].fbo, {"u_signal": signal, **textures},
+                      {**uniforms, "u_components": source_components})
+        source, source_components, written = targets[0].texture, 3, 1
+    for level in range(int(iterations)):
+        target = targets[written % 2]
+        gl.fullscreen("denoise/atrous.frag", target.fbo, {"u_signal": source, **textures},
+                      {**uniforms, "u_step": 1 << level, "u_components": source_components,
+                       "u_sigma_luminance": luminance_stops[min(level, len(luminance_stops) - 1)],
+                       "u_estimate_variance": estimate and level == 0})
+        source, source_components, written = target.texture, 3, written + 1
+    return source
 
 
 def upload_guides(position: np.ndarray, normal: np.ndarray):
     """Guide textures from arrays: ``position`` (H, W, 4) xyz + 1 where there is a
     surface, ``normal`` (H, W, 3 or 4) unit normals, in the image's row order. Returns
     (guides for ``atrous``, a function releasing them)."""
-    ctx = gl.context()
+    owner = GLObjects()
     h, w = position.shape[:2]
     textures = {}
     for name, data in (("u_surface_position", position), ("u_surface_normal", normal)):
         data = np.ascontiguousarray(data, dtype=np.float32)
         if data.shape[2] == 3:
             data = np.concatenate([data, np.zeros((h, w, 1), np.float32)], axis=2)
-        tex = ctx.texture((w, h), 4, data.tobytes(), dtype="f4")
-        tex.filter = (ctx.NEAREST, ctx.NEAREST)
-        textures[name] = tex
-
-    def release():
-        for tex in textures.values():
-            tex.release()
-
-    return textures, release
+        textures[name] = owner.texture((w, h), 4, data.tobytes())
+    return textures, owner.release
 
 
 def atrous(image: np.ndarray, guides: dict, footprint: Footprint, iterations: int,
@@ -159,18 +146,10 @@ def atrous(image: np.ndarray, guides: dict, footprint: Footprint, iterations: in
     h, w, components = image.shape
     if components not in (1, 3):
         raise ValueError(f"denoise: expected 1 or 3 channels, got {components}")
-    ctx = gl.context()
-    upload = ctx.texture((w, h), components, image.tobytes(), dtype="f4")
-    upload.filter = (ctx.NEAREST, ctx.NEAREST)
-    try:
-        texture, release = atrous_texture(upload, components, guides, (w, h), footprint, iterations, luminance_stops)
-        try:
-            out = np.frombuffer(texture.read(), np.float32).reshape(h, w, 4)[..., :components].copy()
-        finally:
-            release()
-    finally:
-        upload.release()
-    return out
+    with GLObjects() as scratch:
+        upload = scratch.texture((w, h), components, image.tobytes())
+        texture = atrous_texture(scratch, upload, components, guides, (w, h), footprint, iterations, luminance_stops)
+        return texture_rows(texture, 4)[..., :components].copy()
 
 
 def require_quality(key: str) -> None:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import gpu_layout
 from .errors import GLContextError
 
 SHADER_DIR = Path(__file__).resolve().parent.parent / "shaders"
@@ -149,19 +150,32 @@ def renderer_info() -> dict:
 def shader_source(name: str, _seen: tuple[str, ...] = ()) -> str:
     """A shader file with its ``#include "file.glsl"`` lines replaced by those files.
 
-    GLSL has no includes; this keeps shared math (camera, sampling) in one file.
+    GLSL has no includes; this keeps shared math (camera, sampling) in one file. A file
+    may not define a name that ``gpu_layout`` injects: that number has one source.
     """
     if name in _seen:
         raise ValueError(f"shader include cycle: {' -> '.join(_seen + (name,))}")
     lines = []
-    for line in (SHADER_DIR / name).read_text().splitlines():
+    for number, line in enumerate((SHADER_DIR / name).read_text().splitlines(), 1):
         stripped = line.strip()
         if stripped.startswith("#include"):
             included = stripped.split('"')[1]
             lines.append(shader_source(included, _seen + (name,)))
-        else:
-            lines.append(line)
+            continue
+        if stripped.startswith("#define") and stripped.split()[1] in gpu_layout.SHADER_DEFINES:
+            raise ValueError(f"{name}:{number}: {stripped.split()[1]} is defined in gpu_layout.py, "
+                             "which injects it into every shader: remove the shader's own #define")
+        lines.append(line)
     return "\n".join(lines) + "\n"
+
+
+def program_source(name: str) -> str:
+    """What is compiled for the shader file ``name``: its source with includes expanded
+    and ``gpu_layout``'s defines put right after its ``#version`` line."""
+    version, _, body = shader_source(name).partition("\n")
+    if not version.startswith("#version"):
+        raise ValueError(f"{name}: the first line must be the #version directive")
+    return f"{version}\n{gpu_layout.define_block()}{body}"
 
 
 def program(vertex: str, fragment: str):
@@ -170,9 +184,19 @@ def program(vertex: str, fragment: str):
     prog = _programs.get(key)
     if prog is None:
         ctx = context()
-        prog = ctx.program(vertex_shader=shader_source(vertex), fragment_shader=shader_source(fragment))
+        prog = ctx.program(vertex_shader=program_source(vertex), fragment_shader=program_source(fragment))
         _programs[key] = prog
     return prog
+
+
+def data_texture(size: tuple[int, ...], components: int, data: bytes | None = None, dtype: str = "f4"):
+    """A 2D or 3D (``size`` of three) texture that holds data rather than an image: read
+    with ``texelFetch`` or at texel centres, never blended between neighbours."""
+    ctx = context()
+    make = ctx.texture3d if len(size) == 3 else ctx.texture
+    tex = make(size, components, data, dtype=dtype)
+    tex.filter = (ctx.NEAREST, ctx.NEAREST)
+    return tex
 
 
 def fullscreen(fragment: str, target, textures: dict | None = None, uniforms: dict | None = None) -> None:
@@ -216,14 +240,11 @@ def row_texture(items: np.ndarray, row_bits: int, dtype: str):
     """Per-item data (N, texels per item, components) as a texture of ``1 << row_bits``
     items per row, padded with zeros, read texel by texel (the shaders' ``row_texel``):
     large arrays fit the texture size limit that one row of N items would not."""
-    ctx = context()
     count, per, components = items.shape
     rows = rows_for(count, row_bits)
     padded = np.zeros((rows << row_bits, per, components), items.dtype)
     padded[:count] = items
-    tex = ctx.texture((per << row_bits, rows), components, padded.tobytes(), dtype=dtype)
-    tex.filter = (ctx.NEAREST, ctx.NEAREST)
-    return tex
+    return data_texture((per << row_bits, rows), components, padded.tobytes(), dtype)
 
 
 def finish() -> None:

@@ -15,10 +15,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import ClassVar, Collection, Sequence
 
-import numpy as np
-
 from .errors import GILayersError
-from .params import Param, resolve
+from .gl_objects import GLObjects
+from .params import Param, PassSettings, resolve
 from .scene import SceneArrays
 
 
@@ -53,11 +52,17 @@ INPUTS = {"color": InputSpec("color", "a colour image", (3, 4))}
 
 @dataclass
 class Frame:
-    """Everything one render of one frame shares between its passes."""
+    """Everything one render of one frame shares between its passes.
+
+    ``resources`` holds what passes make for each other and for the caller (typed GPU
+    state such as a ``GBuffer``, and layer arrays); every GL object among them is made
+    through ``gpu``, so that ``release`` frees all of them and no pass frees its own.
+    """
 
     scene: SceneArrays
     settings: dict = field(default_factory=dict)
     resources: dict = field(default_factory=dict)
+    gpu: GLObjects = field(default_factory=GLObjects)
     notes: dict = field(default_factory=dict)  # counts for the report (e.g. skipped instances)
     inputs: dict = field(default_factory=dict)  # name -> caller's array (see INPUTS), checked
     # Layers the caller asked for: a pass making several may leave out the others.
@@ -69,11 +74,8 @@ class Frame:
         return float(self.settings.get("ao_distance", self.scene.ao_distance))
 
     def release(self) -> None:
-        """Free GL objects made for this frame (textures, framebuffers)."""
-        for value in self.resources.values():
-            for item in value.values() if isinstance(value, dict) else [value]:
-                if hasattr(item, "release") and not isinstance(item, np.ndarray):
-                    item.release()
+        """Free the GL objects made for this frame and forget its resources."""
+        self.gpu.release()
         self.resources.clear()
 
 
@@ -83,6 +85,7 @@ class Pass:
     Subclasses set ``name``, ``needs`` (resources read) and ``makes`` (resources
     written), and implement ``run``, which reads ``frame.resources[need]`` and stores
     each of ``makes`` there. ``layers`` describes those of ``makes`` that are layers.
+    ``Settings`` types the ``parameters`` for ``run`` (``settings(frame)``).
     """
 
     name: ClassVar[str]
@@ -91,6 +94,7 @@ class Pass:
     layers: ClassVar[tuple[LayerSpec, ...]] = ()
     parameters: ClassVar[dict[str, Param]] = {}
     presets: ClassVar[dict[str, dict]] = {}
+    Settings: ClassVar[type[PassSettings]] = PassSettings
 
     def run(self, frame: Frame) -> None:
         raise NotImplementedError
@@ -99,6 +103,11 @@ class Pass:
     def values(cls, frame: Frame) -> dict:
         """This pass' parameter values for the frame: defaults < preset < settings."""
         return resolve(cls.name, cls.parameters, cls.presets, frame.settings)
+
+    @classmethod
+    def settings(cls, frame: Frame) -> PassSettings:
+        """``values`` as the pass' ``Settings``."""
+        return cls.Settings.from_values(cls.values(frame))
 
 
 @dataclass(frozen=True)
@@ -117,6 +126,7 @@ class PassGraph:
         self.producer: dict[str, type[Pass]] = {}
         self.layer_specs: dict[str, LayerSpec] = {}
         for p in self.passes:
+            p.Settings.check(p.name, p.parameters)
             for made in p.makes:
                 if made in self.producer:
                     raise ValueError(f"{made!r} is made by both {self.producer[made].name} and {p.name}")

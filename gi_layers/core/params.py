@@ -9,7 +9,8 @@ key and value is checked before any work starts.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import typing
+from dataclasses import dataclass, fields
 from typing import Mapping
 
 from .errors import GILayersError
@@ -58,6 +59,32 @@ class Param:
         if self.choices is not None and result not in self.choices:
             raise GILayersError(f"{key}: {result} is not one of {', '.join(map(str, self.choices))}")
         return result
+
+
+@dataclass(frozen=True)
+class PassSettings:
+    """A pass' parameter values as typed, read-only fields, made once per frame.
+
+    Subclasses name each parameter as a field with its type and no default: the
+    defaults, ranges and presets stay in the pass' ``Param`` declarations, which the
+    CLI, the panel and ``--set`` read, and ``check`` keeps the two in step.
+    """
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, object]):
+        """From ``resolve``'s values, each converted to its field's type (a preset may
+        write 2 for a float parameter)."""
+        types = typing.get_type_hints(cls)
+        return cls(**{f.name: types[f.name](values[f.name]) for f in fields(cls)})
+
+    @classmethod
+    def check(cls, pass_name: str, parameters: Mapping[str, Param]) -> None:
+        """Refuse fields that are not exactly ``parameters``, typed as their defaults."""
+        types = typing.get_type_hints(cls)
+        declared = {f.name: types[f.name].__name__ for f in fields(cls)}
+        expected = {name: type(p.default).__name__ for name, p in parameters.items()}
+        if declared != expected:
+            raise ValueError(f"pass {pass_name}: {cls.__name__} has fields {declared}, its parameters are {expected}")
 
 
 def resolve(pass_name: str, parameters: Mapping[str, Param], presets: Mapping[str, dict],

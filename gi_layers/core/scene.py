@@ -222,7 +222,7 @@ DEFAULT_ALBEDO = 0.8  # Cycles shades an object without a material as a grey 0.8
 
 
 # Ray visibility bits (Blender's Object.visible_camera, _shadow, _diffuse, _glossy,
-# _transmission); the shaders' RAY_VISIBLE_* in raytrace/grid.glsl match.
+# _transmission); gpu_layout.py hands them to the shaders as RAY_VISIBLE_*.
 VISIBLE_CAMERA, VISIBLE_SHADOW, VISIBLE_DIFFUSE, VISIBLE_GLOSSY, VISIBLE_TRANSMISSION = 1, 2, 4, 8, 16
 VISIBLE_ALL = 31
 

@@ -9,12 +9,16 @@ background pixels (as Cycles' AO pass).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .. import gl
+from ..gl_objects import RenderTarget
 from ..graph import Frame, LayerSpec
-from ..params import Param
-from .gbuffer import gbuffer_pixels, place_in_output, read_texture
+from ..params import Param, PassSettings
+from ..readback import gbuffer_pixels, place_in_output, read_texture
+from .gbuffer import GBuffer
 
 RESOLUTIONS = (1.0, 0.5, 0.25)
 
@@ -23,6 +27,15 @@ SHARED_PARAMETERS = {
     "blur_radius": Param(7, 0, 32, "bilateral blur taps each side, at the AO resolution (7: the classic 15x15; 0: off)"),
     "blur_tolerance": Param(0.02, 1e-5, 1.0, "blur/upsample: largest distance from the tangent plane, relative to depth"),
 }
+
+
+@dataclass(frozen=True)
+class AOSettings(PassSettings):
+    """``SHARED_PARAMETERS``: where AO is evaluated and how it is denoised there."""
+
+    resolution: float
+    blur_radius: int
+    blur_tolerance: float
 
 
 def ao_layer_spec(name: str, description: str) -> LayerSpec:
@@ -38,8 +51,8 @@ def camera_uniforms(frame: Frame, size: tuple[int, int]) -> dict:
     }
 
 
-def gbuffer_at(frame: Frame, resolution: float) -> dict:
-    """The G-buffer (``normal``, ``depth`` textures, ``size``) at ``resolution``.
+def gbuffer_at(frame: Frame, resolution: float) -> GBuffer:
+    """The G-buffer at ``resolution``.
 
     Half and quarter resolutions are made once per frame by checkerboard min/max
     downsampling and shared by every method that asks for them.
@@ -51,65 +64,53 @@ def gbuffer_at(frame: Frame, resolution: float) -> dict:
         return frame.resources["gbuffer"]
     if key not in frame.resources:
         source = gbuffer_at(frame, resolution * 2)
-        ctx = gl.context()
-        size = tuple(max(1, (s + 1) // 2) for s in source["size"])
-        normal = ctx.texture(size, 4, dtype="f4")
-        depth = ctx.texture(size, 1, dtype="f4")
-        for tex in (normal, depth):
-            tex.filter = (ctx.NEAREST, ctx.NEAREST)  # a texel is a surface sample: never blend two
-        fbo = ctx.framebuffer(color_attachments=[normal, depth])
-        gl.fullscreen("ao/downsample.frag", fbo, {"u_normal": source["normal"], "u_depth": source["depth"]},
-                      {**camera_uniforms(frame, source["size"]), "u_low_size": (float(size[0]), float(size[1]))})
-        frame.resources[key] = {"normal": normal, "depth": depth, "fbo": fbo, "size": size}
+        size = tuple(max(1, (s + 1) // 2) for s in source.size)
+        low = GBuffer.create(frame.gpu, size)
+        gl.fullscreen("ao/downsample.frag", low.fbo, {"u_normal": source.normal, "u_depth": source.depth},
+                      {**camera_uniforms(frame, source.size), "u_low_size": (float(size[0]), float(size[1]))})
+        frame.resources[key] = low
     return frame.resources[key]
 
 
-def ao_target(frame: Frame, size: tuple[int, int], key: str, components: int = 1) -> dict:
-    """A float render target (one channel unless asked), released with the frame."""
-    ctx = gl.context()
-    tex = ctx.texture(size, components, dtype="f4")
-    tex.filter = (ctx.NEAREST, ctx.NEAREST)
-    fbo = ctx.framebuffer(color_attachments=[tex])
-    frame.resources[key] = {"texture": tex, "fbo": fbo}
-    return frame.resources[key]
+def raw_target(frame: Frame, name: str, size: tuple[int, int]) -> RenderTarget:
+    """The one-channel target method ``name`` renders its raw AO into, kept as the
+    resource ``<name>:raw``: the estimate before denoising, which the tests compare
+    with the integral it approximates."""
+    frame.resources[f"{name}:raw"] = target = frame.gpu.target(size)
+    return target
 
 
-def denoise_to_full(frame: Frame, name: str, texture, resolution: float, values: dict):
+def denoise_to_full(frame: Frame, texture, settings: AOSettings):
     """The texture's red channel blurred (at the AO resolution) and upsampled to the
-    output size, depth-aware both times; returns the resulting texture.
-
-    Targets are keyed by ``name`` so that several signals of one frame (AO, each
-    bent-normal component) keep their own.
-    """
-    low = gbuffer_at(frame, resolution)
-    radius = int(values["blur_radius"])
-    tolerance = float(values["blur_tolerance"])
+    output size, depth-aware both times; returns the resulting texture."""
+    low = gbuffer_at(frame, settings.resolution)
+    radius, tolerance = settings.blur_radius, settings.blur_tolerance
     if radius > 0:
-        ping = ao_target(frame, low["size"], f"{name}:blur_h")
-        pong = ao_target(frame, low["size"], f"{name}:blur_v")
-        for direction, src, dst in (((1.0, 0.0), texture, ping), ((0.0, 1.0), ping["texture"], pong)):
+        ping, pong = frame.gpu.target(low.size), frame.gpu.target(low.size)
+        for direction, src, dst in (((1.0, 0.0), texture, ping), ((0.0, 1.0), ping.texture, pong)):
             gl.fullscreen(
-                "ao/blur.frag", dst["fbo"],
-                {"u_ao": src, "u_normal": low["normal"], "u_depth": low["depth"]},
-                {**camera_uniforms(frame, low["size"]), "u_direction": direction, "u_radius": radius,
+                "ao/blur.frag", dst.fbo,
+                {"u_ao": src, "u_normal": low.normal, "u_depth": low.depth},
+                {**camera_uniforms(frame, low.size), "u_direction": direction, "u_radius": radius,
                  "u_plane_tolerance": tolerance},
             )
-        texture = pong["texture"]
-    if resolution != 1.0:
+        texture = pong.texture
+    if settings.resolution != 1.0:
         full = frame.resources["gbuffer"]
-        up = ao_target(frame, full["size"], f"{name}:upsampled")
+        up = frame.gpu.target(full.size)
         gl.fullscreen(
-            "ao/upsample.frag", up["fbo"],
-            {"u_ao": texture, "u_low_depth": low["depth"], "u_normal": full["normal"], "u_depth": full["depth"]},
-            {**camera_uniforms(frame, full["size"]), "u_plane_tolerance": tolerance},
+            "ao/upsample.frag", up.fbo,
+            {"u_ao": texture, "u_low_depth": low.depth, "u_normal": full.normal, "u_depth": full.depth},
+            {**camera_uniforms(frame, full.size), "u_plane_tolerance": tolerance},
         )
-        texture = up["texture"]
+        texture = up.texture
     return texture
 
 
-def finish_ao(frame: Frame, name: str, raw: dict, resolution: float, values: dict) -> np.ndarray:
-    """Blur (at the AO resolution), upsample to full size, read back as a layer."""
-    ao = read_texture(denoise_to_full(frame, name, raw["texture"], resolution, values), 1)
+def finish_ao(frame: Frame, raw, settings: AOSettings) -> np.ndarray:
+    """The raw AO texture blurred (at the AO resolution), upsampled to full size, read
+    back as a layer."""
+    ao = read_texture(denoise_to_full(frame, raw, settings), 1)
     covered = gbuffer_pixels(frame, "depth") > 0
     ao = np.where(covered, np.clip(np.nan_to_num(ao, nan=1.0), 0.0, 1.0), np.float32(0.0))
     return place_in_output(frame, ao.astype(np.float32), 0.0)

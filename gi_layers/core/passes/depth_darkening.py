@@ -34,14 +34,15 @@ soft dark halos behind objects, while flat and smoothly curving areas stay untou
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from .. import gl
 from ..graph import Frame, LayerSpec, Pass
-from ..params import Param
-from .ao_common import ao_target
-from .gbuffer import gbuffer_pixels, place_in_output, read_texture
+from ..params import Param, PassSettings
+from ..readback import gbuffer_pixels, place_in_output, read_texture
+from .gbuffer import GBuffer
 
 MAX_RADIUS = 192  # taps each side; the shader's weight array holds MAX_RADIUS + 1
 MAX_SIGMA = MAX_RADIUS / 3.0
@@ -58,6 +59,13 @@ def gaussian_weights(sigma: float) -> np.ndarray:
     return w.astype(np.float32)
 
 
+@dataclass(frozen=True)
+class DepthDarkeningSettings(PassSettings):
+    sigma_px: float
+    strength: float
+    max_darkening: float
+
+
 class DepthDarkeningPass(Pass):
     name = "depth_darkening"
     needs = ("gbuffer",)
@@ -71,28 +79,29 @@ class DepthDarkeningPass(Pass):
         "strength": Param(4.0, 0.0, 1000.0, "lambda: darkening per unit of depth difference, depth normalised to the frame's covered range"),
         "max_darkening": Param(0.6, 0.0, 1.0, "the most any pixel is darkened: the layer never goes below 1 - this"),
     }
+    Settings = DepthDarkeningSettings
 
     def run(self, frame: Frame) -> None:
-        values = self.values(frame)
+        settings = self.settings(frame)
         gbuffer = frame.resources["gbuffer"]
-        size = gbuffer["size"]
+        size = gbuffer.size
         depth = gbuffer_pixels(frame, "depth")
         covered = depth[depth > 0]
         layer = np.ones((size[1], size[0], 1), dtype=np.float32)
         if covered.size:
             d_min, d_max = float(covered.min()), float(covered.max())
             if d_max - d_min > FLAT_RANGE * d_max:
-                layer = self._unsharp_mask(frame, gbuffer, d_min, d_max, values)
+                layer = self._unsharp_mask(frame, gbuffer, d_min, d_max, settings)
         frame.resources["depth_darkening"] = place_in_output(frame, layer, 1.0)
 
     @staticmethod
-    def _unsharp_mask(frame: Frame, gbuffer: dict, d_min: float, d_max: float, values: dict) -> np.ndarray:
-        size = gbuffer["size"]
-        weights = gaussian_weights(float(values["sigma_px"]))
+    def _unsharp_mask(frame: Frame, gbuffer: GBuffer, d_min: float, d_max: float,
+                      settings: DepthDarkeningSettings) -> np.ndarray:
+        weights = gaussian_weights(settings.sigma_px)
         padded = np.zeros(MAX_RADIUS + 1, dtype=np.float32)
         padded[: weights.size] = weights
-        rows = ao_target(frame, size, "depth_darkening:rows", components=2)
-        result = ao_target(frame, size, "depth_darkening:result")
+        rows = frame.gpu.target(gbuffer.size, components=2)
+        result = frame.gpu.target(gbuffer.size)
         uniforms = {
             "u_weights": padded,
             "u_radius": int(weights.size - 1),
@@ -102,16 +111,23 @@ class DepthDarkeningPass(Pass):
             # Normalised depth is exact only to float32 steps of D_max / range: smaller
             # differences (rasteriser and summation rounding) are shrunk away.
             "u_noise": NOISE_ULPS * 2.0 ** -24 * d_max / (d_max - d_min),
-            "u_strength": float(values["strength"]),
-            "u_floor": 1.0 - float(values["max_darkening"]),
+            "u_strength": settings.strength,
+            "u_floor": 1.0 - settings.max_darkening,
         }
         # Two targets: the vertical draw reads what the horizontal one wrote.
-        gl.fullscreen("ao/depth_blur.frag", rows["fbo"], {"u_depth": gbuffer["depth"]},
+        gl.fullscreen("ao/depth_blur.frag", rows.fbo, {"u_depth": gbuffer.depth},
                       {**uniforms, "u_vertical": False})
-        gl.fullscreen("ao/depth_blur.frag", result["fbo"], {"u_depth": gbuffer["depth"], "u_rows": rows["texture"]},
+        gl.fullscreen("ao/depth_blur.frag", result.fbo, {"u_depth": gbuffer.depth, "u_rows": rows.texture},
                       {**uniforms, "u_vertical": True})
-        layer = read_texture(result["texture"], 1)
+        layer = read_texture(result.texture, 1)
         return np.clip(np.nan_to_num(layer, nan=1.0), 0.0, 1.0).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class ColorDarkenedSettings(PassSettings):
+    color_r: float
+    color_g: float
+    color_b: float
 
 
 class ColorDarkenedPass(Pass):
@@ -127,12 +143,13 @@ class ColorDarkenedPass(Pass):
         "color_g": Param(0.0, 0.0, 1.0, "darkening colour K, green"),
         "color_b": Param(0.0, 0.0, 1.0, "darkening colour K, blue"),
     }
+    Settings = ColorDarkenedSettings
 
     def run(self, frame: Frame) -> None:
-        values = self.values(frame)
+        settings = self.settings(frame)
         frame.resources["color_darkened"] = darken_colour(
             frame.inputs["color"], frame.resources["depth_darkening"],
-            (values["color_r"], values["color_g"], values["color_b"]),
+            (settings.color_r, settings.color_g, settings.color_b),
         )
 
 

@@ -8,11 +8,16 @@ asking for only one of them reads back only that one.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .. import gl
+from ..gl_objects import GLObjects
 from ..graph import Frame, LayerSpec, Pass
+from ..readback import gbuffer_pixels, place_in_output
 from ..scene import VISIBLE_CAMERA
+from .mesh_uploads import UPLOADS, MeshUpload
 
 BACKGROUND_DEPTH = 1.0e10  # what Cycles writes in its Depth pass where no surface is hit
 
@@ -45,6 +50,24 @@ def instance_records(instance_to_camera: np.ndarray) -> np.ndarray:
     return records, usable
 
 
+@dataclass(frozen=True)
+class GBuffer:
+    """View-space shading normals (RGBA32F, xyz) and planar depth (R32F, 0 where no
+    surface is hit) of ``size`` pixels, and the framebuffer that draws both."""
+
+    normal: object
+    depth: object
+    fbo: object
+    size: tuple[int, int]
+
+    @classmethod
+    def create(cls, owner: GLObjects, size: tuple[int, int], zbuffer=None) -> GBuffer:
+        """Empty attachments, owned by ``owner``; ``zbuffer`` a depth attachment for
+        rasterising (a downsampled G-buffer, drawn full-screen, needs none)."""
+        normal, depth = owner.texture(size, 4), owner.texture(size, 1)
+        return cls(normal, depth, owner.framebuffer([normal, depth], zbuffer), size)
+
+
 class GBufferPass(Pass):
     name = "gbuffer"
     makes = ("gbuffer",)
@@ -55,16 +78,8 @@ class GBufferPass(Pass):
         camera = scene.camera
         window = camera.window()
         size = (window.width, window.height)
-
-        normal_tex = ctx.texture(size, 4, dtype="f4")
-        depth_tex = ctx.texture(size, 1, dtype="f4")
-        zbuffer = ctx.depth_texture(size)
-        for tex in (normal_tex, depth_tex):
-            tex.filter = (ctx.NEAREST, ctx.NEAREST)
-        fbo = ctx.framebuffer(color_attachments=[normal_tex, depth_tex], depth_attachment=zbuffer)
-        frame.resources["gbuffer"] = {
-            "normal": normal_tex, "depth": depth_tex, "zbuffer": zbuffer, "fbo": fbo, "size": size,
-        }
+        zbuffer = frame.gpu.own(ctx.depth_texture(size))
+        gbuffer = frame.resources["gbuffer"] = GBuffer.create(frame.gpu, size, zbuffer)
 
         prog = gl.program("common/gbuffer.vert", "common/gbuffer.frag")
         prog["u_projection"].write(camera.projection_matrix(window).T.astype("f4").tobytes())
@@ -73,9 +88,9 @@ class GBufferPass(Pass):
         prog["u_near"].value = camera.clip_start
         prog["u_inv_log_range"].value = 1.0 / np.log(camera.clip_end / camera.clip_start)
 
-        fbo.use()
+        gbuffer.fbo.use()
         ctx.viewport = (0, 0, *size)
-        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        gbuffer.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.disable(ctx.CULL_FACE)
         ctx.enable(ctx.DEPTH_TEST)
         records, usable = instance_records(scene.instance_to_camera)
@@ -99,138 +114,22 @@ class GBufferPass(Pass):
             frame.notes["meshes_uploaded"], frame.notes["meshes_reused"] = UPLOADS.keep_only(drawn)
 
     @staticmethod
-    def _draw(ctx, prog, upload: "MeshUpload", records: np.ndarray) -> None:
-        instances = ctx.buffer(np.ascontiguousarray(records))
-        vao = ctx.vertex_array(
-            prog,
-            [
-                (upload.corner_vertices, "1i", "in_corner_vertex"),
-                (upload.corner_normals, "3f", "in_normal"),
-                (instances, INSTANCE_FORMAT, *INSTANCE_ATTRIBUTES),
-            ],
-            index_buffer=upload.triangles,
-            index_element_size=4,
-        )
-        try:
+    def _draw(ctx, prog, upload: MeshUpload, records: np.ndarray) -> None:
+        with GLObjects() as scratch:
+            instances = scratch.own(ctx.buffer(np.ascontiguousarray(records)))
+            vao = scratch.own(ctx.vertex_array(
+                prog,
+                [
+                    (upload.corner_vertices, "1i", "in_corner_vertex"),
+                    (upload.corner_normals, "3f", "in_normal"),
+                    (instances, INSTANCE_FORMAT, *INSTANCE_ATTRIBUTES),
+                ],
+                index_buffer=upload.triangles,
+                index_element_size=4,
+            ))
             upload.positions.use(location=0)
             prog["u_vertex_positions"].value = 0
             vao.render(ctx.TRIANGLES, instances=records.shape[0])
-        finally:
-            vao.release()
-            instances.release()
-
-
-def _same(a: np.ndarray, b: np.ndarray) -> bool:
-    return a is b or (a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b))
-
-
-class MeshUpload:
-    """One mesh's arrays on the GPU, with the arrays they were made from."""
-
-    def __init__(self, ctx, mesh):
-        self.source = (mesh.vertex_positions, mesh.corner_vertices, mesh.corner_normals, mesh.triangles)
-        self.positions = position_texture(ctx, mesh.vertex_positions)
-        self.corner_vertices = ctx.buffer(mesh.corner_vertices)
-        self.corner_normals = ctx.buffer(mesh.corner_normals)
-        self.triangles = ctx.buffer(mesh.triangles)
-        self.reused = False
-
-    def holds(self, mesh) -> bool:
-        return all(_same(a, b) for a, b in zip(self.source, (mesh.vertex_positions, mesh.corner_vertices,
-                                                            mesh.corner_normals, mesh.triangles), strict=True))
-
-    def release(self) -> None:
-        for obj in (self.positions, self.corner_vertices, self.corner_normals, self.triangles):
-            obj.release()
-
-
-class MeshUploads:
-    """The meshes drawn in the last frame, kept on the GPU for the next one.
-
-    An animation re-extracts every frame, but most meshes do not change between
-    frames (only transforms and the camera move): a mesh whose arrays equal last
-    frame's (compared exactly, a memory compare, far cheaper than an upload on a real
-    GPU) is drawn from the buffers already there. Only meshes drawn in the latest frame
-    are kept, so the cache never holds more than one frame's geometry.
-    """
-
-    def __init__(self):
-        self.entries: dict[str, MeshUpload] = {}
-        gl.on_release(self.clear)
-
-    def get(self, ctx, mesh) -> MeshUpload:
-        entry = self.entries.get(mesh.name)
-        if entry is not None and entry.holds(mesh):
-            entry.reused = True
-            return entry
-        if entry is not None:
-            entry.release()
-        entry = self.entries[mesh.name] = MeshUpload(ctx, mesh)
-        return entry
-
-    def keep_only(self, drawn: list) -> tuple[int, int]:
-        """Drop what this frame did not draw; returns (uploaded, reused) counts."""
-        kept = {id(u) for u in drawn}
-        for name in [n for n, u in self.entries.items() if id(u) not in kept]:
-            self.entries.pop(name).release()
-        reused = sum(1 for u in drawn if u.reused)
-        for u in drawn:
-            u.reused = False
-        return len(drawn) - reused, reused
-
-    def clear(self) -> None:
-        for entry in self.entries.values():
-            entry.release()
-        self.entries.clear()
-
-
-UPLOADS = MeshUploads()
-
-
-POSITION_TEXTURE_WIDTH = 4096  # texels per row; 16384 rows reach 67M vertices
-
-
-def position_texture(ctx, positions: np.ndarray):
-    """Vertex positions as an RGB32F texture, row-major, padded to whole rows."""
-    count = max(1, positions.shape[0])
-    width = min(count, POSITION_TEXTURE_WIDTH)
-    rows = -(-count // width)
-    data = np.zeros((rows * width, 3), dtype=np.float32)
-    data[: positions.shape[0]] = positions
-    tex = ctx.texture((width, rows), 3, data.tobytes(), dtype="f4")
-    tex.filter = (ctx.NEAREST, ctx.NEAREST)
-    return tex
-
-
-def read_texture(tex, components: int) -> np.ndarray:
-    """Read a float texture as an image array: (H, W, C), row 0 at the top."""
-    w, h = tex.size
-    data = np.frombuffer(tex.read(), dtype=np.float32).reshape(h, w, components)
-    return data[::-1]
-
-
-def gbuffer_pixels(frame: Frame, attachment: str) -> np.ndarray:
-    """The full-resolution G-buffer's ``depth`` (H, W, 1) or ``normal`` (H, W, 4) as an
-    image array, read back from the GPU once per frame however many passes want it."""
-    key = f"gbuffer:{attachment}:pixels"
-    if key not in frame.resources:
-        components = 4 if attachment == "normal" else 1
-        frame.resources[key] = read_texture(frame.resources["gbuffer"][attachment], components)
-    return frame.resources[key]
-
-
-def place_in_output(frame: Frame, window_pixels: np.ndarray, background) -> np.ndarray:
-    """Put the rendered window into the output image (the full frame when not cropping)."""
-    camera = frame.scene.camera
-    out_w, out_h = camera.output_size()
-    win = camera.window()
-    if (out_w, out_h) == (win.width, win.height):
-        return np.ascontiguousarray(window_pixels)
-    full = np.empty((out_h, out_w, window_pixels.shape[2]), dtype=np.float32)
-    full[...] = background
-    top = out_h - win.y1  # window rows counted from the top of the frame
-    full[top:top + win.height, win.x0:win.x1] = window_pixels
-    return full
 
 
 class DepthLayerPass(Pass):

@@ -38,16 +38,28 @@ as the AO and needs no shader of its own.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .. import gl
 from ..graph import Frame, LayerSpec, Pass
 from ..params import Param
-from .ao_common import SHARED_PARAMETERS, ao_layer_spec, ao_target, camera_uniforms, denoise_to_full, finish_ao, gbuffer_at
-from .gbuffer import gbuffer_pixels, place_in_output, read_texture
+from ..readback import gbuffer_pixels, place_in_output, read_texture
+from .ao_common import (SHARED_PARAMETERS, AOSettings, ao_layer_spec, camera_uniforms, denoise_to_full, finish_ao,
+                        gbuffer_at, raw_target)
 
 MAX_SLICES = 32
 MAX_STEPS = 64
+
+
+@dataclass(frozen=True)
+class GTAOSettings(AOSettings):
+    slices: int
+    steps: int
+    radius_scale: float
+    falloff: float
+    thickness: float
 
 
 class GTAOPass(Pass):
@@ -67,6 +79,7 @@ class GTAOPass(Pass):
         "thickness": Param(0.0, 0.0, 1.0, "thin-occluder heuristic: horizon relaxation behind occluders per radius (0: height field)"),
         **SHARED_PARAMETERS,
     }
+    Settings = GTAOSettings
     # Measured on the showcase at 480x270 against Cycles: the error is mostly
     # what a depth buffer cannot see, so presets differ less in MAE than in bias, which
     # steps remove (slices only lower noise, which the blur takes). Half resolution is
@@ -81,29 +94,26 @@ class GTAOPass(Pass):
     }
 
     def run(self, frame: Frame) -> None:
-        values = self.values(frame)
-        resolution = float(values["resolution"])
-        source = gbuffer_at(frame, resolution)
-        raw = ao_target(frame, source["size"], "ao_gtao:raw")
-        bent = ao_target(frame, source["size"], "ao_gtao:bent", components=4)
-        ctx = gl.context()
-        both = ctx.framebuffer(color_attachments=[raw["texture"], bent["texture"]])
-        frame.resources["ao_gtao:targets"] = both
+        settings = self.settings(frame)
+        source = gbuffer_at(frame, settings.resolution)
+        raw = raw_target(frame, self.name, source.size)
+        bent = frame.gpu.target(source.size, components=4)
+        both = frame.gpu.framebuffer([raw.texture, bent.texture])
         full = frame.resources["gbuffer"]
         gl.fullscreen(
             "ao/gtao.frag", both,
-            {"u_depth": full["depth"], "u_low_normal": source["normal"], "u_low_depth": source["depth"]},
-            {**camera_uniforms(frame, full["size"]),
-             "u_slices": int(values["slices"]), "u_steps": int(values["steps"]),
-             "u_radius": float(values["radius_scale"]) * frame.ao_distance,
-             "u_falloff": float(values["falloff"]), "u_thickness": float(values["thickness"])},
+            {"u_depth": full.depth, "u_low_normal": source.normal, "u_low_depth": source.depth},
+            {**camera_uniforms(frame, full.size),
+             "u_slices": settings.slices, "u_steps": settings.steps,
+             "u_radius": settings.radius_scale * frame.ao_distance,
+             "u_falloff": settings.falloff, "u_thickness": settings.thickness},
         )
-        frame.resources["ao_gtao"] = finish_ao(frame, "ao_gtao", raw, resolution, values)
+        frame.resources["ao_gtao"] = finish_ao(frame, raw.texture, settings)
         if "bent_normal" in frame.requested:  # its denoising costs more than the AO's
-            frame.resources["bent_normal"] = finish_bent_normal(frame, bent["texture"], resolution, values)
+            frame.resources["bent_normal"] = finish_bent_normal(frame, bent.texture, settings)
 
 
-def finish_bent_normal(frame: Frame, moment, resolution: float, values: dict) -> np.ndarray:
+def finish_bent_normal(frame: Frame, moment, settings: AOSettings) -> np.ndarray:
     """Blur and upsample the encoded moment like AO, normalise it, rotate it to world.
 
     ``moment`` holds the view-space moment plus 1 in RGB. The one-channel blur and
@@ -113,13 +123,13 @@ def finish_bent_normal(frame: Frame, moment, resolution: float, values: dict) ->
     surface texel near it) gets its shading normal, as its AO gets 1. Without blur and
     at full resolution the moment is read back as the shader wrote it.
     """
-    if int(values["blur_radius"]) == 0 and resolution == 1.0:
+    if settings.blur_radius == 0 and settings.resolution == 1.0:
         encoded = read_texture(moment, 4)[..., :3]
     else:
         components = []
         for channel in "RGB":
             moment.swizzle = channel * 4
-            texture = denoise_to_full(frame, f"bent_normal:{channel}", moment, resolution, values)
+            texture = denoise_to_full(frame, moment, settings)
             components.append(read_texture(texture, 1)[..., 0])
         moment.swizzle = "RGBA"
         encoded = np.stack(components, axis=-1)

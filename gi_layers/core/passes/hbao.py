@@ -19,14 +19,24 @@ creases; both can be turned off to get the plain horizon integral.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 from .. import gl
 from ..graph import Frame, Pass
 from ..params import Param
-from .ao_common import SHARED_PARAMETERS, ao_layer_spec, ao_target, camera_uniforms, finish_ao, gbuffer_at
+from .ao_common import SHARED_PARAMETERS, AOSettings, ao_layer_spec, camera_uniforms, finish_ao, gbuffer_at, raw_target
 
 MAX_DIRECTIONS = 32
 MAX_STEPS = 32
+
+
+@dataclass(frozen=True)
+class HBAOSettings(AOSettings):
+    directions: int
+    steps: int
+    radius_scale: float
+    angle_bias_deg: float
+    attenuation: bool
 
 
 class HBAOPass(Pass):
@@ -42,6 +52,7 @@ class HBAOPass(Pass):
         "attenuation": Param(True, doc="weight occlusion by 1 - r^2/R^2 (off: full weight inside the radius)"),
         **SHARED_PARAMETERS,
     }
+    Settings = HBAOSettings
     # Tuned by scripts/tune_ao.py against Cycles (docs/measurements/tuning.md): each tier
     # is the cheapest measured setting within its tolerance of the best score.
     presets = {
@@ -52,17 +63,16 @@ class HBAOPass(Pass):
     }
 
     def run(self, frame: Frame) -> None:
-        values = self.values(frame)
-        resolution = float(values["resolution"])
-        source = gbuffer_at(frame, resolution)
-        raw = ao_target(frame, source["size"], "ao_hbao:raw")
+        settings = self.settings(frame)
+        source = gbuffer_at(frame, settings.resolution)
+        raw = raw_target(frame, self.name, source.size)
         gl.fullscreen(
-            "ao/hbao.frag", raw["fbo"],
-            {"u_normal": source["normal"], "u_depth": source["depth"]},
-            {**camera_uniforms(frame, source["size"]),
-             "u_directions": int(values["directions"]), "u_steps": int(values["steps"]),
-             "u_radius": float(values["radius_scale"]) * frame.ao_distance,
-             "u_angle_bias": math.radians(float(values["angle_bias_deg"])),
-             "u_attenuation": bool(values["attenuation"])},
+            "ao/hbao.frag", raw.fbo,
+            {"u_normal": source.normal, "u_depth": source.depth},
+            {**camera_uniforms(frame, source.size),
+             "u_directions": settings.directions, "u_steps": settings.steps,
+             "u_radius": settings.radius_scale * frame.ao_distance,
+             "u_angle_bias": math.radians(settings.angle_bias_deg),
+             "u_attenuation": settings.attenuation},
         )
-        frame.resources["ao_hbao"] = finish_ao(frame, "ao_hbao", raw, resolution, values)
+        frame.resources["ao_hbao"] = finish_ao(frame, raw.texture, settings)

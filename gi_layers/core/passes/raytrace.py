@@ -13,19 +13,20 @@ counts it agrees with a Cycles reference within their joint noise.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
 from .. import denoise, gl
 from ..graph import Frame, Pass
-from ..params import Param
+from ..params import Param, PassSettings
 from ..raytrace import grid as grid_build
-from ..raytrace.ao import SURFACE_TEXTURES, surface_targets, trace_ao_texture
+from ..raytrace.ao import SurfaceSamples, trace_ao
 from ..raytrace.gpu import GridTextures
-from ..raytrace.triangles import flatten
+from ..raytrace.instances import INSTANCING_CHOICES, build_scene_grid
+from ..readback import gbuffer_pixels, place_in_output, texture_rows
 from .ao_common import ao_layer_spec, camera_uniforms
-from .gbuffer import gbuffer_pixels, place_in_output
 
 Box = tuple[np.ndarray, np.ndarray]
 # layer name -> (frame, box of visible points) -> box its rays can reach, or None: anywhere
@@ -65,31 +66,46 @@ def reach_of_ao(frame: Frame, visible: Box) -> Box:
 RAY_SEED = Param(0, 0, 2**31 - 1, "decorrelates renders: the same seed gives the same noise")
 
 
-def denoised(frame: Frame, name: str, values: dict, image: np.ndarray, limits: tuple[float, float],
-             luminance_stops: tuple[float, ...] = denoise.LUMINANCE_STOPS) -> np.ndarray:
+@dataclass(frozen=True)
+class RaySettings(denoise.DenoiseSettings):
+    """What a ray-traced layer is sampled and denoised with."""
+
+    samples: int
+    batch: int
+    seed: int
+
+
+def denoised(frame: Frame, name: str, settings: denoise.DenoiseSettings, image: np.ndarray,
+             limits: tuple[float, float], luminance_stops: tuple[float, ...] = denoise.LUMINANCE_STOPS) -> np.ndarray:
     """A ray-traced layer's (H, W, C) estimate in GL row order, denoised as its
     ``denoise`` setting asks, guided by the surfaces the camera rays hit, and clipped to
     the layer's ``limits``; the report gets the mode and how far denoising moved the
     layer's mean (``denoise.mean_shift``, of the clipped layer)."""
-    mode = values["denoise"]
+    mode = settings.denoise
     notes = frame.notes.setdefault("denoise", {})
     if mode == "off":
         notes[name] = {"mode": "off"}
         return np.clip(image, *limits)
-    surfaces = frame.resources["surfaces"]
-    size = surfaces["size"]
-    covered = np.frombuffer(surfaces["u_surface_position"].read(), np.float32).reshape(size[1], size[0], 4)[..., 3] > 0.5
+    surfaces: SurfaceSamples = frame.resources["surfaces"]
+    covered = surfaces.covered()
     if mode == "fast":
-        out = denoise.atrous(image, surfaces, denoise.camera_footprint(frame.scene.camera, size),
-                             int(values["denoise_iterations"]), luminance_stops)
+        out = denoise.atrous(image, surfaces.textures, denoise.camera_footprint(frame.scene.camera, surfaces.size),
+                             settings.denoise_iterations, luminance_stops)
     else:
-        normal = np.frombuffer(surfaces["u_surface_normal"].read(), np.float32).reshape(size[1], size[0], 4)[..., :3]
+        normal = texture_rows(surfaces.textures["u_surface_normal"], 4)[..., :3]
         out = denoise.quality(image, np.where(covered[..., None], normal, 0.0).astype(np.float32))
     raw = np.clip(image, *limits)
     out = np.where(covered[..., None], np.clip(out, *limits), raw).astype(np.float32)
-    notes[name] = {"mode": mode, **({"iterations": int(values["denoise_iterations"])} if mode == "fast" else {}),
+    notes[name] = {"mode": mode, **({"iterations": settings.denoise_iterations} if mode == "fast" else {}),
                    "mean_shift": round(denoise.mean_shift(raw, out, covered), 6)}
     return out
+
+
+@dataclass(frozen=True)
+class GridSettings(PassSettings):
+    density: float
+    memory_mb: float
+    instancing: str
 
 
 class GridPass(Pass):
@@ -99,20 +115,23 @@ class GridPass(Pass):
     parameters = {
         "density": Param(grid_build.DEFAULT_DENSITY, 0.01, 64.0, "leaf cells per triangle in each top cell (the resolution heuristic's lambda)"),
         "memory_mb": Param(grid_build.DEFAULT_MEMORY_MB, 16.0, 1.0e6, "refuse to build a grid needing more memory than this (MB)"),
+        "instancing": Param("auto", doc="meshes placed many times kept once in object space (auto: where it saves "
+                            "enough triangles; on: every mesh placed more than once; off: all copies flattened)",
+                            choices=INSTANCING_CHOICES),
     }
+    Settings = GridSettings
 
     def run(self, frame: Frame) -> None:
-        values = self.values(frame)
+        settings = self.settings(frame)
         visible = visible_box(frame)
         box = None
         if visible is not None:
             reaches = [RAY_REACH[name](frame, visible) for name in frame.requested if name in RAY_REACH]
             if reaches and all(r is not None for r in reaches):
                 box = (np.min([r[0] for r in reaches], axis=0), np.max([r[1] for r in reaches], axis=0))
-        triangles = flatten(frame.scene, box)
-        grid = grid_build.build(triangles, float(values["density"]), float(values["memory_mb"]), box)
-        frame.notes["grid"] = grid.statistics()
-        frame.resources["grid"] = GridTextures.upload(grid, with_normals=True)
+        grid, instances = build_scene_grid(frame.scene, box, settings.density, settings.memory_mb, settings.instancing)
+        frame.notes["grid"] = {**grid.statistics(), **instances.statistics()}
+        frame.resources["grid"] = frame.gpu.own(GridTextures.upload(grid, with_normals=True, instances=instances))
 
 
 class SurfacesPass(Pass):
@@ -124,15 +143,14 @@ class SurfacesPass(Pass):
 
     def run(self, frame: Frame) -> None:
         camera = frame.scene.camera
-        size = frame.resources["gbuffer"]["size"]
+        size = frame.resources["gbuffer"].size
         grid = frame.resources["grid"]
-        textures, fbo = surface_targets(size)
+        surfaces = frame.resources["surfaces"] = SurfaceSamples.create(frame.gpu, size)
         gl.fullscreen(
-            "raytrace/surfaces.frag", fbo, grid.textures(),
+            "raytrace/surfaces.frag", surfaces.fbo, grid.textures(),
             {**grid.uniforms(), **camera_uniforms(frame, size),
              "u_clip": (float(camera.clip_start), float(camera.clip_end))},
         )
-        frame.resources["surfaces"] = {**textures, "fbo": fbo, "size": size}
 
 
 class AORTPass(Pass):
@@ -150,6 +168,7 @@ class AORTPass(Pass):
         "seed": RAY_SEED,
         **denoise.DENOISE_PARAMETERS,
     }
+    Settings = RaySettings
     presets = {
         "low": {"samples": 2, "denoise": "fast"},
         "medium": {"samples": 4, "denoise": "fast"},
@@ -158,16 +177,11 @@ class AORTPass(Pass):
     }
 
     def run(self, frame: Frame) -> None:
-        values = self.values(frame)
+        settings = self.settings(frame)
         surfaces = frame.resources["surfaces"]
-        textures = {name: surfaces[name] for name in SURFACE_TEXTURES}
-        ao, release = trace_ao_texture(frame.resources["grid"], textures, surfaces["size"], int(values["samples"]),
-                                       frame.ao_distance, int(values["seed"]), int(values["batch"]))
-        try:
-            raw = np.frombuffer(ao.read(), np.float32).reshape(surfaces["size"][1], surfaces["size"][0], 1)
-        finally:
-            release()
-        ao = denoised(frame, "ao_rt", values, raw, (0.0, 1.0))
+        raw = trace_ao(frame.resources["grid"], surfaces.textures, surfaces.size, settings.samples,
+                       frame.ao_distance, settings.seed, settings.batch)
+        ao = denoised(frame, "ao_rt", settings, raw[..., None], (0.0, 1.0))
         frame.resources["ao_rt"] = place_in_output(frame, ao[::-1], 0.0)
 
 

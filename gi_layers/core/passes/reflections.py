@@ -29,18 +29,21 @@ object's first material); without it every surface is Cycles' default grey 0.8 d
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .. import denoise, gl
+from ..gl_objects import GLObjects
 from ..graph import Frame, LayerSpec, Pass
 from ..params import Param
 from ..raytrace import lights as light_gpu
-from ..raytrace.gpu import TRI_ROW_BITS
+from ..gpu_layout import SHADING_ROW_BITS
 from ..raytrace.progressive import accumulate
+from ..readback import place_in_output
 from ..scene import DEFAULT_ALBEDO
 from .ao_common import camera_uniforms
-from .gbuffer import place_in_output
-from .raytrace import RAY_REACH, RAY_SEED, denoised
+from .raytrace import RAY_REACH, RAY_SEED, RaySettings, denoised
 
 REFLECTION_SPEC = LayerSpec(
     "reflection_rt", "ReflectionRT", ("R", "G", "B"),
@@ -49,19 +52,25 @@ REFLECTION_SPEC = LayerSpec(
 )
 
 
-def triangle_shading(scene, triangles) -> np.ndarray:
-    """(T, 2, 4) float32: per triangle (albedo, IOR) and (emission, 0) from its
-    instance's shading."""
-    data = np.zeros((triangles.count, 2, 4), np.float32)
+def instance_shading(scene) -> np.ndarray:
+    """(I, 2, 4) float32: per scene instance (albedo, IOR) and (emission, 0), what the
+    shader looks a hit's shading up by (a flattened triangle and an instanced mesh's
+    instance both name their scene instance)."""
+    data = np.zeros((max(1, scene.instance_mesh.size), 2, 4), np.float32)
     shading = scene.instance_shading
     if shading is None:
         data[:, 0, :3] = DEFAULT_ALBEDO
     else:
-        index = triangles.instance
-        data[:, 0, :3] = shading.albedo[index]
-        data[:, 0, 3] = shading.glass_ior[index]
-        data[:, 1, :3] = shading.emission[index]
+        count = scene.instance_mesh.size
+        data[:count, 0, :3] = shading.albedo
+        data[:count, 0, 3] = shading.glass_ior
+        data[:count, 1, :3] = shading.emission
     return data
+
+
+@dataclass(frozen=True)
+class ReflectionSettings(RaySettings):
+    max_depth: int
 
 
 class ReflectionRTPass(Pass):
@@ -78,6 +87,7 @@ class ReflectionRTPass(Pass):
         "seed": RAY_SEED,
         **denoise.DENOISE_PARAMETERS,
     }
+    Settings = ReflectionSettings
     presets = {
         "low": {"samples": 4, "max_depth": 4},
         "medium": {"samples": 16, "max_depth": 8},
@@ -86,29 +96,27 @@ class ReflectionRTPass(Pass):
     }
 
     def run(self, frame: Frame) -> None:
-        values = self.values(frame)
+        settings = self.settings(frame)
         scene = frame.scene
         camera = scene.camera
         grid = frame.resources["grid"]
-        size = frame.resources["gbuffer"]["size"]
-        # Laid out as u_tri_vertices is, two texels per triangle.
-        shading = gl.row_texture(triangle_shading(scene, grid.grid.triangles), TRI_ROW_BITS, "f4")
-        lights, light_uniforms = light_gpu.light_texture(scene.lights)
-        try:
+        size = frame.resources["gbuffer"].size
+        with GLObjects() as scratch:
+            # Laid out as u_tri_vertices is, two texels per triangle.
+            shading = scratch.own(gl.row_texture(instance_shading(scene), SHADING_ROW_BITS, "f4"))
+            lights, light_uniforms = light_gpu.light_texture(scene.lights)
+            scratch.own(lights)
             sums = accumulate(
-                "raytrace/reflection.frag", size, int(values["samples"]), int(values["batch"]),
-                {**grid.textures(), "u_tri_shading": shading, "u_lights": lights},
+                "raytrace/reflection.frag", size, settings.samples, settings.batch,
+                {**grid.textures(), "u_instance_shading": shading, "u_lights": lights},
                 {**grid.uniforms(), **camera_uniforms(frame, size), **light_uniforms,
                  "u_clip": (float(camera.clip_start), float(camera.clip_end)),
                  "u_world": tuple(float(c) for c in scene.world_color),
-                 "u_max_depth": int(values["max_depth"]), "u_seed": int(values["seed"]) & 0xFFFFFFFF},
+                 "u_max_depth": settings.max_depth, "u_seed": settings.seed & 0xFFFFFFFF},
             )
-        finally:
-            shading.release()
-            lights.release()
         counted = sums[..., 3:4]
         colour = np.divide(sums[..., :3], counted, out=np.zeros_like(sums[..., :3]), where=counted > 0)
-        colour = denoised(frame, "reflection_rt", values, colour.astype(np.float32), (0.0, np.inf),
+        colour = denoised(frame, "reflection_rt", settings, colour.astype(np.float32), (0.0, np.inf),
                           denoise.IMAGE_LUMINANCE_STOPS)
         frame.resources["reflection_rt"] = place_in_output(frame, colour[::-1].astype(np.float32), 0.0)
 

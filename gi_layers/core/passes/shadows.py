@@ -28,13 +28,13 @@ from __future__ import annotations
 import numpy as np
 
 from .. import denoise
+from ..gl_objects import GLObjects
 from ..graph import Frame, LayerSpec, Pass
 from ..params import Param
 from ..raytrace import lights as light_gpu
-from ..raytrace.ao import SURFACE_TEXTURES
 from ..raytrace.progressive import accumulate
-from .gbuffer import place_in_output
-from .raytrace import RAY_REACH, RAY_SEED, denoised
+from ..readback import place_in_output
+from .raytrace import RAY_REACH, RAY_SEED, RaySettings, denoised
 
 SHADOW_SPEC = LayerSpec(
     "shadow_rt", "SHADOW_RT", ("V",),
@@ -61,6 +61,7 @@ class ShadowRTPass(Pass):
         "seed": RAY_SEED,
         **denoise.DENOISE_PARAMETERS,
     }
+    Settings = RaySettings
     # Raw in every preset: the edges of the shadows lights cast on flat surfaces are not
     # in the denoiser's guides, and a hard one (a point light's) would be softened.
     presets = {
@@ -71,26 +72,23 @@ class ShadowRTPass(Pass):
     }
 
     def run(self, frame: Frame) -> None:
-        values = self.values(frame)
+        settings = self.settings(frame)
         lights = frame.scene.lights
         surfaces = frame.resources["surfaces"]
-        size = surfaces["size"]
         if not lights.cast_shadow.any():
             # Nothing casts shadows: every lit or unlit surface is "unshadowed".
-            valid = np.frombuffer(surfaces["u_surface_position"].read(), np.float32).reshape(size[1], size[0], 4)[..., 3]
-            result = (valid > 0.5).astype(np.float32)
+            result = surfaces.covered().astype(np.float32)
         else:
-            tex, uniforms = light_gpu.light_texture(lights)
-            try:
-                grid = frame.resources["grid"]
+            grid = frame.resources["grid"]
+            with GLObjects() as scratch:
+                tex, uniforms = light_gpu.light_texture(lights)
+                scratch.own(tex)
                 sums = accumulate(
-                    "raytrace/shadow.frag", size, int(values["samples"]), int(values["batch"]),
-                    {**{name: surfaces[name] for name in SURFACE_TEXTURES}, **grid.textures(), "u_lights": tex},
-                    {**grid.uniforms(), **uniforms, "u_seed": int(values["seed"]) & 0xFFFFFFFF},
+                    "raytrace/shadow.frag", surfaces.size, settings.samples, settings.batch,
+                    {**surfaces.textures, **grid.textures(), "u_lights": tex},
+                    {**grid.uniforms(), **uniforms, "u_seed": settings.seed & 0xFFFFFFFF},
                 )
-            finally:
-                tex.release()
-            result = denoised(frame, "shadow_rt", values, shadow_fraction(sums)[..., None], (0.0, 1.0),
+            result = denoised(frame, "shadow_rt", settings, shadow_fraction(sums)[..., None], (0.0, 1.0),
                               denoise.IMAGE_LUMINANCE_STOPS)[..., 0]
         frame.resources["shadow_rt"] = place_in_output(frame, result[::-1, :, None], 0.0)
         frame.notes["shadow_rt"] = {"lights": lights.count, "shadow_casting": int(lights.cast_shadow.sum())}

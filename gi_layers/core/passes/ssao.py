@@ -8,12 +8,14 @@ against Cycles is measured like every other method's.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .. import gl
 from ..graph import Frame, Pass
 from ..params import Param
-from .ao_common import SHARED_PARAMETERS, ao_layer_spec, ao_target, camera_uniforms, finish_ao, gbuffer_at
+from .ao_common import SHARED_PARAMETERS, AOSettings, ao_layer_spec, camera_uniforms, finish_ao, gbuffer_at, raw_target
 
 MAX_SAMPLES = 64
 
@@ -33,6 +35,14 @@ def hemisphere_kernel(count: int, seed: int = 7) -> np.ndarray:
     return (kernel * (0.1 + 0.9 * t)[:, None]).astype(np.float32)
 
 
+@dataclass(frozen=True)
+class SSAOSettings(AOSettings):
+    samples: int
+    radius_scale: float
+    bias: float
+    noise_size: int
+
+
 class SSAOPass(Pass):
     name = "ao_ssao"
     needs = ("gbuffer",)
@@ -45,6 +55,7 @@ class SSAOPass(Pass):
         "noise_size": Param(4, 1, 64, "side of the tiled rotation pattern, in pixels"),
         **SHARED_PARAMETERS,
     }
+    Settings = SSAOSettings
     # Tuned by scripts/tune_ao.py against Cycles (docs/measurements/tuning.md): each tier
     # is the cheapest measured setting within its tolerance of the best score.
     presets = {
@@ -55,18 +66,16 @@ class SSAOPass(Pass):
     }
 
     def run(self, frame: Frame) -> None:
-        values = self.values(frame)
-        resolution = float(values["resolution"])
-        source = gbuffer_at(frame, resolution)
-        samples = int(values["samples"])
+        settings = self.settings(frame)
+        source = gbuffer_at(frame, settings.resolution)
         kernel = np.zeros((MAX_SAMPLES, 3), dtype=np.float32)
-        kernel[:samples] = hemisphere_kernel(samples)
-        raw = ao_target(frame, source["size"], "ao_ssao:raw")
+        kernel[:settings.samples] = hemisphere_kernel(settings.samples)
+        raw = raw_target(frame, self.name, source.size)
         gl.fullscreen(
-            "ao/ssao.frag", raw["fbo"],
-            {"u_normal": source["normal"], "u_depth": source["depth"]},
-            {**camera_uniforms(frame, source["size"]), "u_kernel": kernel, "u_samples": samples,
-             "u_radius": float(values["radius_scale"]) * frame.ao_distance,
-             "u_bias": float(values["bias"]), "u_noise_size": int(values["noise_size"])},
+            "ao/ssao.frag", raw.fbo,
+            {"u_normal": source.normal, "u_depth": source.depth},
+            {**camera_uniforms(frame, source.size), "u_kernel": kernel, "u_samples": settings.samples,
+             "u_radius": settings.radius_scale * frame.ao_distance,
+             "u_bias": settings.bias, "u_noise_size": settings.noise_size},
         )
-        frame.resources["ao_ssao"] = finish_ao(frame, "ao_ssao", raw, resolution, values)
+        frame.resources["ao_ssao"] = finish_ao(frame, raw.texture, settings)

@@ -16,19 +16,19 @@ import numpy as np
 
 from .. import gl
 from ..errors import GILayersError
+from ..gpu_layout import (INSTANCE_MIRRORED, INSTANCE_ROW_BITS, INSTANCE_TEXELS, LEAF_ROW_BITS, MESH_CELL_TEXELS,
+                          MESH_ROW_BITS, MESH_TEXELS, REF_ROW_BITS, TRI_ROW_BITS)
 from ..scene import VISIBLE_ALL
 from .grid import Grid
-
-REF_ROW_BITS = 12  # GRID_REF_ROW_BITS in grid.glsl
-LEAF_ROW_BITS = 12  # GRID_LEAF_ROW_BITS
-TRI_ROW_BITS = 10  # GRID_TRI_ROW_BITS
-RAY_TEXTURE_WIDTH = 1024
-NO_HIT = 0xFFFFFFFF
+from .instances import Instances
+from .rays import Hits, ray_arrays, ray_textures
+from .staged import trace_staged
 
 
 @dataclass
 class GridTextures:
     grid: Grid
+    instances: Instances
     cells: object
     leaf_lo: object
     leaf_size: object
@@ -36,63 +36,58 @@ class GridTextures:
     refs: object
     vertices: object
     normals: object | None  # corner normals, only for passes that shade hits
+    instance_records: object
+    mesh_headers: object
+    mesh_cells: object
 
     @classmethod
-    def upload(cls, grid: Grid, with_normals: bool = False) -> "GridTextures":
+    def upload(cls, grid: Grid, with_normals: bool = False, instances: Instances | None = None) -> "GridTextures":
+        """The world grid and, when given, the instanced meshes' grids and their
+        instances, packed into one set of textures (the meshes' leaves, references and
+        triangles after the world's, their indices offset to match)."""
         with gl.current():  # current for this call (and restored after), also when called on its own
-            return cls._upload(grid, with_normals)
+            return cls._upload(grid, with_normals, instances or Instances.none())
 
     @classmethod
-    def _upload(cls, grid: Grid, with_normals: bool) -> "GridTextures":
+    def _upload(cls, grid: Grid, with_normals: bool, instances: Instances) -> "GridTextures":
+        packed = _Packed(grid, instances)
         ctx = gl.context()
         limit = ctx.info["GL_MAX_TEXTURE_SIZE"]
         limit_3d = ctx.info["GL_MAX_3D_TEXTURE_SIZE"]
-        tris = grid.triangles
-        tri_rows = gl.rows_for(tris.count, TRI_ROW_BITS)
-        ref_rows = gl.rows_for(grid.references.size, REF_ROW_BITS)
-        leaf_rows = gl.rows_for(grid.ref_count.size, LEAF_ROW_BITS)
+        triangles = packed.triangle_count
+        tri_rows = gl.rows_for(triangles, TRI_ROW_BITS)
+        ref_rows = gl.rows_for(packed.references.size, REF_ROW_BITS)
+        leaf_rows = gl.rows_for(packed.leaves.shape[0], LEAF_ROW_BITS)
         if max(tri_rows, ref_rows, leaf_rows) > limit or max(grid.dims) > limit_3d:
             raise GILayersError(
-                f"the scene is too large for this GPU's textures ({tris.count:,} triangles, "
-                f"{grid.references.size:,} grid references, {grid.ref_count.size:,} leaf cells; limit {limit} rows "
-                f"of {1 << TRI_ROW_BITS} triangles): lower grid.density or simplify the scene"
+                f"the scene is too large for this GPU's textures ({triangles:,} triangles, "
+                f"{packed.references.size:,} grid references, {packed.leaves.shape[0]:,} leaf cells; limit {limit} "
+                f"rows of {1 << TRI_ROW_BITS} triangles): lower grid.density or simplify the scene"
             )
         nz, ny, nx = grid.leaf_first.shape
-        d = grid.leaf_dims.astype(np.uint32)
-        packed_dims = d[..., 0] | (d[..., 1] << 10) | (d[..., 2] << 20)  # 0: no leaf grid
-        top = np.stack([grid.leaf_first, packed_dims, grid.large_first, grid.large_count], axis=-1).astype(np.uint32)
-        cells = ctx.texture3d((nx, ny, nz), 4, top.tobytes(), dtype="u4")
+        cells = gl.data_texture((nx, ny, nz), 4, top_cells(grid).tobytes(), "u4")
 
         def top_vectors(values: np.ndarray):
             data = np.zeros((nz, ny, nx, 4), np.float32)
             data[..., :3] = values
-            return ctx.texture3d((nx, ny, nz), 4, data.tobytes(), dtype="f4")
+            return gl.data_texture((nx, ny, nz), 4, data.tobytes())
 
         leaf_lo, leaf_size = top_vectors(grid.leaf_lo), top_vectors(grid.leaf_size)
-        leaves = gl.row_texture(np.stack([grid.ref_first, grid.ref_count], axis=-1)[:, None, :], LEAF_ROW_BITS, "u4")
-        refs = gl.row_texture(grid.references.astype(np.uint32)[:, None, None], REF_ROW_BITS, "u4")
-
-        def per_corner_texture(values: np.ndarray, w0: np.ndarray | None = None, w1: np.ndarray | None = None):
-            data = np.zeros((tris.count, 3, 4), np.float32)
-            data[:, :, :3] = values
-            if w0 is not None:
-                data[:, 0, 3] = w0
-            if w1 is not None:
-                data[:, 1, 3] = w1
-            return gl.row_texture(data, TRI_ROW_BITS, "f4")
-
-        # v1.w: the VISIBLE_* bits as a float (small integers are exact; raw bits would be
-        # denormals, which GPUs may flush to zero).
-        visibility = np.full(tris.count, VISIBLE_ALL, np.float32) if tris.visibility is None else tris.visibility
-        vertices = per_corner_texture(tris.vertices, tris.terminator_offset, visibility.astype(np.float32))
-        normals = per_corner_texture(tris.normals) if with_normals else None
-        for tex in (cells, leaf_lo, leaf_size):
-            tex.filter = (ctx.NEAREST, ctx.NEAREST)
-        return cls(grid, cells, leaf_lo, leaf_size, leaves, refs, vertices, normals)
+        leaves = gl.row_texture(packed.leaves[:, None, :], LEAF_ROW_BITS, "u4")
+        refs = gl.row_texture(packed.references[:, None, None], REF_ROW_BITS, "u4")
+        vertices = gl.row_texture(packed.vertex_texels(), TRI_ROW_BITS, "f4")
+        normals = gl.row_texture(packed.normal_texels(), TRI_ROW_BITS, "f4") if with_normals else None
+        records = gl.row_texture(instance_records(instances), INSTANCE_ROW_BITS, "u4")
+        headers = gl.row_texture(packed.mesh_headers, MESH_ROW_BITS, "u4")
+        mesh_cells = gl.row_texture(packed.mesh_cells, MESH_ROW_BITS, "u4")
+        return cls(grid, instances, cells, leaf_lo, leaf_size, leaves, refs, vertices, normals, records, headers,
+                   mesh_cells)
 
     def textures(self) -> dict:
         named = {"u_grid_cells": self.cells, "u_grid_leaf_lo": self.leaf_lo, "u_grid_leaf_size": self.leaf_size,
-                 "u_grid_leaves": self.leaves, "u_grid_refs": self.refs, "u_tri_vertices": self.vertices}
+                 "u_grid_leaves": self.leaves, "u_grid_refs": self.refs, "u_tri_vertices": self.vertices,
+                 "u_instances": self.instance_records, "u_meshes": self.mesh_headers,
+                 "u_mesh_cells": self.mesh_cells}
         if self.normals is not None:
             named["u_tri_normals"] = self.normals
         return named
@@ -106,79 +101,130 @@ class GridTextures:
         }
 
     def release(self) -> None:
-        for tex in (self.cells, self.leaf_lo, self.leaf_size, self.leaves, self.refs, self.vertices, self.normals):
+        for tex in (self.cells, self.leaf_lo, self.leaf_size, self.leaves, self.refs, self.vertices, self.normals,
+                    self.instance_records, self.mesh_headers, self.mesh_cells):
             if tex is not None:
                 tex.release()
 
 
-@dataclass
-class Hits:
-    t: np.ndarray  # (N,) float32; tmax where nothing was hit
-    triangle: np.ndarray  # (N,) uint32; NO_HIT where nothing was hit
-    uv: np.ndarray  # (N, 2) float32 barycentric weights of v1 and v2
-
-    @property
-    def hit(self) -> np.ndarray:
-        return self.triangle != NO_HIT
+def _bits(values: np.ndarray) -> np.ndarray:
+    """float32 values as the uint32 bits the shaders turn back with uintBitsToFloat."""
+    return np.ascontiguousarray(values, np.float32).view(np.uint32)
 
 
-def _ray_textures(origins, directions, tmin, tmax):
-    ctx = gl.context()
-    n = origins.shape[0]
-    rows = max(1, -(-n // RAY_TEXTURE_WIDTH))
-    size = (min(max(n, 1), RAY_TEXTURE_WIDTH), rows)
-    padded = size[0] * size[1]
-    o = np.zeros((padded, 4), np.float32)
-    d = np.zeros((padded, 4), np.float32)
-    d[:, 2] = -1.0  # padding rays: harmless, never read back
-    o[:n, :3], o[:n, 3] = origins, tmin
-    d[:n, :3], d[:n, 3] = directions, tmax
-    textures = []
-    for data in (o, d):
-        tex = ctx.texture(size, 4, data.tobytes(), dtype="f4")
-        tex.filter = (ctx.NEAREST, ctx.NEAREST)
-        textures.append(tex)
-    return size, textures
+def _packed_dims(dims: np.ndarray) -> np.ndarray:
+    d = dims.astype(np.uint32)
+    return d[..., 0] | (d[..., 1] << 10) | (d[..., 2] << 20)  # 0: no leaf grid
 
 
-def _rays(origins, directions, tmin, tmax):
-    origins = np.ascontiguousarray(origins, np.float32).reshape(-1, 3)
-    directions = np.ascontiguousarray(directions, np.float32).reshape(-1, 3)
-    n = origins.shape[0]
-    tmin = np.broadcast_to(np.asarray(tmin, np.float32), (n,))
-    tmax = np.broadcast_to(np.asarray(tmax, np.float32), (n,))
-    return origins, directions, tmin, tmax
+def top_cells(grid: Grid, leaf_base: int = 0, ref_base: int = 0) -> np.ndarray:
+    """(nz, ny, nx, 4) uint32 per top cell: first leaf, packed leaf dims, first and
+    count of its large list (``grid.glsl``), leaf and reference indices offset."""
+    return np.stack([grid.leaf_first + np.uint32(leaf_base), _packed_dims(grid.leaf_dims),
+                     grid.large_first + np.uint32(ref_base), grid.large_count], axis=-1).astype(np.uint32)
+
+
+def instance_records(instances: Instances) -> np.ndarray:
+    """(K, INSTANCE_TEXELS, 4) uint32: view-to-object rows, object-to-view rows (float
+    bits), then mesh, visibility | INSTANCE_MIRRORED, terminator cutoff bits, the scene's
+    instance index (``grid.glsl``'s Instance)."""
+    out = np.zeros((max(1, instances.count), INSTANCE_TEXELS, 4), np.uint32)
+    if instances.count:
+        out[: instances.count, 0:3] = _bits(np.linalg.inv(instances.to_view)[:, :3, :])
+        out[: instances.count, 3:6] = _bits(instances.to_view[:, :3, :])
+        flags = np.where(instances.mirrored, np.uint32(INSTANCE_MIRRORED), np.uint32(0))
+        out[: instances.count, 6] = np.stack([instances.mesh.astype(np.uint32),
+                                              (instances.visibility & np.uint32(VISIBLE_ALL)) | flags,
+                                              _bits(instances.terminator_offset),
+                                              instances.scene_index.astype(np.uint32)], axis=1)
+    return out
+
+
+class _Packed:
+    """The world's and the instanced meshes' leaves, references and triangles laid end
+    to end, each mesh's indices offset by what comes before it."""
+
+    def __init__(self, grid: Grid, instances: Instances):
+        grids = [grid, *instances.meshes]
+        tri_base = np.cumsum([0] + [g.triangles.count for g in grids])
+        leaf_base = np.cumsum([0] + [g.ref_count.size for g in grids])
+        ref_base = np.cumsum([0] + [g.references.size for g in grids])
+        self.triangle_count = int(tri_base[-1])
+        self.triangles = [g.triangles for g in grids]
+        self.leaves = np.concatenate([np.stack([g.ref_first + np.uint32(ref_base[k]), g.ref_count], axis=-1)
+                                      for k, g in enumerate(grids)]).astype(np.uint32).reshape(-1, 2)
+        # Mesh references are triangles only: offset every one. The world's large lists
+        # also name instances, which keep their indices.
+        self.references = np.concatenate([grid.references] + [g.references + np.uint32(tri_base[k + 1])
+                                                               for k, g in enumerate(instances.meshes)])
+        self.references = self.references.astype(np.uint32)
+        cell_base = np.cumsum([0] + [int(np.prod(g.dims)) for g in instances.meshes])
+        headers = np.zeros((max(1, len(instances.meshes)), MESH_TEXELS, 4), np.uint32)
+        cells = [np.zeros((1, MESH_CELL_TEXELS, 4), np.uint32)]
+        for k, g in enumerate(instances.meshes):
+            headers[k, 0] = [*_bits(g.lo), cell_base[k]]
+            headers[k, 1] = [*_bits(g.cell_size), _packed_dims(np.array(g.dims))]
+            per_cell = np.zeros((int(np.prod(g.dims)), MESH_CELL_TEXELS, 4), np.uint32)
+            per_cell[:, 0] = top_cells(g, leaf_base[k + 1], ref_base[k + 1]).reshape(-1, 4)
+            per_cell[:, 1, :3] = _bits(g.leaf_lo.reshape(-1, 3))
+            per_cell[:, 2, :3] = _bits(g.leaf_size.reshape(-1, 3))
+            cells.append(per_cell)
+        self.mesh_headers = headers
+        self.mesh_cells = np.concatenate(cells[1:] if len(cells) > 1 else cells)
+
+    def vertex_texels(self) -> np.ndarray:
+        """(T, 3, 4) float32: corners; v0.w the terminator cutoff, v1.w the VISIBLE_*
+        bits and v2.w the scene's instance, as floats (integers below 2^24 are exact; raw
+        bits would be denormals, which GPUs may flush to zero). An instanced mesh's
+        triangles carry none of these: its instances do."""
+        parts = []
+        for tris in self.triangles:
+            data = np.zeros((tris.count, 3, 4), np.float32)
+            data[:, :, :3] = tris.vertices
+            data[:, 0, 3] = tris.terminator_offset
+            data[:, 1, 3] = VISIBLE_ALL if tris.visibility is None else tris.visibility
+            if tris.instance is not None:
+                data[:, 2, 3] = tris.instance
+            parts.append(data)
+        return np.concatenate(parts)
+
+    def normal_texels(self) -> np.ndarray:
+        parts = []
+        for tris in self.triangles:
+            data = np.zeros((tris.count, 3, 4), np.float32)
+            data[:, :, :3] = tris.normals
+            parts.append(data)
+        return np.concatenate(parts)
 
 
 def trace_rays(grid: GridTextures, origins, directions, tmin=0.0, tmax=np.inf,
-               any_hit: bool = False, mode: str = "single") -> Hits:
+               any_hit: bool = False, mode: str = "single", visibility: int = VISIBLE_ALL) -> Hits:
     """Trace rays ``origins + t * directions``, t in (tmin, tmax]; nearest hits (or any
-    hit). Directions need not be unit length: t is in their units."""
+    hit) among the objects with any of the ``visibility`` bits. Directions need not be
+    unit length: t is in their units."""
     with gl.current():  # current for this call (and restored after), also when called on its own
-        return _trace_rays(grid, origins, directions, tmin, tmax, any_hit, mode)
+        return _trace_rays(grid, origins, directions, tmin, tmax, any_hit, mode, visibility)
 
 
-def _trace_rays(grid, origins, directions, tmin, tmax, any_hit, mode) -> Hits:
-    origins, directions, tmin, tmax = _rays(origins, directions, tmin, tmax)
+def _trace_rays(grid, origins, directions, tmin, tmax, any_hit, mode, visibility) -> Hits:
+    origins, directions, tmin, tmax = ray_arrays(origins, directions, tmin, tmax)
     tmax = np.minimum(tmax, np.float32(3.0e38))
     n = origins.shape[0]
     if mode == "staged":
-        from .staged import trace_staged
-
-        return trace_staged(grid, origins, directions, tmin, tmax, any_hit)
+        return trace_staged(grid, origins, directions, tmin, tmax, any_hit, visibility=visibility)
     if mode != "single":
         raise ValueError(f"unknown trace mode {mode!r}")
     ctx = gl.context()
-    size, (o_tex, d_tex) = _ray_textures(origins, directions, tmin, tmax)
+    size, (o_tex, d_tex) = ray_textures(origins, directions, tmin, tmax)
     out = ctx.texture(size, 4, dtype="f4")
-    out_tri = ctx.texture(size, 1, dtype="u4")
+    out_tri = ctx.texture(size, 2, dtype="u4")
     fbo = ctx.framebuffer(color_attachments=[out, out_tri])
     try:
         gl.fullscreen("raytrace/rays.frag", fbo, {"u_ray_origin": o_tex, "u_ray_direction": d_tex, **grid.textures()},
-                      {**grid.uniforms(), "u_any_hit": any_hit})
+                      {**grid.uniforms(), "u_any_hit": any_hit, "u_ray_mask": int(visibility)})
         data = np.frombuffer(out.read(), np.float32).reshape(-1, 4)[:n]
-        tri = np.frombuffer(out_tri.read(), np.uint32)[:n]
+        tri = np.frombuffer(out_tri.read(), np.uint32).reshape(-1, 2)[:n]
     finally:
         for obj in (fbo, out, out_tri, o_tex, d_tex):
             obj.release()
-    return Hits(data[:, 0].copy(), tri.copy(), data[:, 1:3].copy())
+    return Hits(data[:, 0].copy(), tri[:, 0].copy(), data[:, 1:3].copy(), tri[:, 1].copy())

@@ -17,6 +17,12 @@ triangle wider than a top cell (a floor, a wall) would stretch every leaf grid i
 crosses to the whole cell; such triangles go instead into a short per-top-cell list
 that a ray tests once on entering the cell, and the leaf grid fits the rest.
 
+Instances (``instances.py``) enter the same lists: a top cell's large list may name an
+instance (``INSTANCE_REFERENCE`` | its index) whose box meets the cell, and a ray that
+tests it walks that mesh's own grid in object space. Each instanced mesh is stored and
+built once, whatever its instance count; the top level gives each instance
+``INSTANCE_TOP_CELLS`` cells, so a field of instances gets cells of about their size.
+
 Build, all vectorised, the same steps at both levels:
 1. resolution: about ``density * N`` near-cubic cells over a box (Cleary & Wyvill
    1988; Wald et al. 2006 use the same cube-root rule); ``TOP_DENSITY`` cells per
@@ -41,6 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import GILayersError
+from ..gpu_layout import INSTANCE_REFERENCE
 from .triangles import Triangles
 
 MAX_CELLS_PER_AXIS = 1024  # top cells per axis (stages.glsl packs a cell in 3 x 10 bits)
@@ -51,6 +58,9 @@ TOP_DENSITY = 1 / 16
 # A triangle whose box is wider than this share of a top cell on some axis is listed
 # per top cell rather than put in its leaf grid.
 LARGE_TRIANGLE_SHARE = 1.0
+# Top cells per instance: an instance a ray meets costs a matrix, a box test and a walk
+# of its mesh's grid, so cells about an instance's size keep the lists a ray tests short.
+INSTANCE_TOP_CELLS = 32
 LEAF_SIDE_PER_TRIANGLE = 1.25  # smallest leaf side, in mean triangle extents of its top cell
 # Leaf cells per triangle (lambda) in each occupied top cell's leaf grid.
 DEFAULT_DENSITY = 8.0
@@ -78,17 +88,23 @@ class Grid:
     leaf_dims: np.ndarray  # (nz, ny, nx, 3) int32 leaf cells per axis (x, y, z); 0 where empty
     leaf_lo: np.ndarray  # (nz, ny, nx, 3) float64 corner of the top cell's leaf grid
     leaf_size: np.ndarray  # (nz, ny, nx, 3) float64 leaf cell size
-    large_first: np.ndarray  # (nz, ny, nx) uint32 index into references of the top cell's large triangles
-    large_count: np.ndarray  # (nz, ny, nx) uint32 how many
+    large_first: np.ndarray  # (nz, ny, nx) uint32 index into references of the top cell's large list
+    large_count: np.ndarray  # (nz, ny, nx) uint32 how many: large triangles, then instances
     ref_first: np.ndarray  # (L,) uint32 per leaf (x fastest, then y, z): first reference
     ref_count: np.ndarray  # (L,) uint32 per leaf: reference count
-    references: np.ndarray  # (R,) uint32 triangle indices, grouped by leaf, then the large ones by top cell
+    # (R,) uint32 triangle indices grouped by leaf, then each top cell's large list: its
+    # large triangles and its instances (INSTANCE_REFERENCE | instance index)
+    references: np.ndarray
     triangles: Triangles
     candidate_pairs: int  # leaf pairs the bounding boxes proposed, before the exact test
 
     @property
     def hi(self) -> np.ndarray:
         return self.lo + self.cell_size * np.array(self.dims)
+
+    @property
+    def instance_references(self) -> int:
+        return int(np.count_nonzero(self.references >= INSTANCE_REFERENCE))
 
     @property
     def occupied(self) -> np.ndarray:
@@ -114,7 +130,8 @@ class Grid:
             "occupied_top_cells": int(np.count_nonzero(self.occupied)),
             "leaves": leaves,
             "references": int(self.references.size),
-            "large_triangle_references": int(self.large_count.sum()),
+            "large_triangle_references": int(self.large_count.sum()) - self.instance_references,
+            "instance_references": self.instance_references,
             "references_per_triangle": round(self.references.size / max(1, self.triangles.count), 3),
             "empty_leaf_share": round(1 - occupied_leaves / max(1, leaves), 4),
             "largest_leaf": int(self.ref_count.max()) if leaves else 0,
@@ -148,34 +165,44 @@ def resolutions(extent: np.ndarray, triangles: np.ndarray, density: float, max_c
 
 
 def build(triangles: Triangles, density: float = DEFAULT_DENSITY, memory_limit_mb: float = DEFAULT_MEMORY_MB,
-          box: tuple[np.ndarray, np.ndarray] | None = None) -> Grid:
-    """The grid over ``triangles`` (clipped to ``box`` when given)."""
+          box: tuple[np.ndarray, np.ndarray] | None = None, instance_boxes: np.ndarray | None = None) -> Grid:
+    """The grid over ``triangles`` and the instances whose boxes are ``instance_boxes``
+    ((K, 2, 3) low and high corners), clipped to ``box`` when given."""
     count = triangles.count
-    lo, hi = triangles.bounds()
-    if box is not None and count:
+    instance_boxes = np.zeros((0, 2, 3)) if instance_boxes is None else np.asarray(instance_boxes, np.float64)
+    lo, hi = _bounds(triangles, instance_boxes)
+    if box is not None and (count or instance_boxes.size):
         lo, hi = np.maximum(lo, box[0]), np.minimum(hi, box[1])
         hi = np.maximum(hi, lo)
     # A hair of slack so vertices on the bounds fall inside the first/last cells.
     pad = np.maximum(np.abs(lo), np.abs(hi)) * 1e-6 + (hi - lo).max() * 1e-6 + 1e-30
     lo, hi = lo - pad, hi + pad
-    cell, top_dims = resolutions((hi - lo)[None], [count], TOP_DENSITY, MAX_CELLS_PER_AXIS)
+    top_items = count + len(instance_boxes) * INSTANCE_TOP_CELLS / TOP_DENSITY
+    cell, top_dims = resolutions((hi - lo)[None], [top_items], TOP_DENSITY, MAX_CELLS_PER_AXIS)
     cell, top_dims = cell[0], top_dims[0]
     nx, ny, nz = (int(x) for x in top_dims)
     top_cells = nx * ny * nz
     limit = memory_limit_mb * 1024 * 1024
-    if count == 0:
-        none = np.zeros((nz, ny, nx), np.uint32)
-        return Grid(lo, cell, (nx, ny, nz), none, np.zeros((nz, ny, nx, 3), np.int32), np.zeros((nz, ny, nx, 3)),
-                    np.zeros((nz, ny, nx, 3)), none, none.copy(), np.zeros(0, np.uint32), np.zeros(0, np.uint32),
-                    np.zeros(0, np.uint32), triangles, 0)
 
     # The GPU walks cells in float32, with rounding of about float32's epsilon times the
     # distance from the ray's origin: the camera (the view-space origin) or a surface
-    # inside the grid's box. Every cell, top and leaf, grows by a few such steps of the
-    # larger of the two (and a hair of the cell) so no boundary rounds past a reference.
-    # A false positive costs one intersection test; a miss would be a hole.
+    # inside the grid's box (in an instance's object space, the point where the ray
+    # enters the mesh's box: grid.glsl moves it there). Every cell, top and leaf, grows
+    # by a few such steps of the larger of the two (and a hair of the cell) so no
+    # boundary rounds past a reference. A false positive costs one intersection test; a
+    # miss would be a hole.
     reach = max(float(np.abs(np.concatenate([lo, hi])).max()), float(np.linalg.norm(hi - lo)))
     magnitude_slack = 16 * np.finfo(np.float32).eps * reach
+    top_slack = magnitude_slack + 1e-4 * cell
+    instance_top, instance_refs = _instance_cells(instance_boxes, lo, cell, top_dims, top_slack)
+    if count == 0:
+        none = np.zeros((nz, ny, nx), np.uint32)
+        large_count = np.bincount(instance_top, minlength=top_cells)
+        large_first = np.cumsum(large_count) - large_count
+        return Grid(lo, cell, (nx, ny, nz), none, np.zeros((nz, ny, nx, 3), np.int32), np.zeros((nz, ny, nx, 3)),
+                    np.zeros((nz, ny, nx, 3)), large_first.astype(np.uint32).reshape(nz, ny, nx),
+                    large_count.astype(np.uint32).reshape(nz, ny, nx), np.zeros(0, np.uint32),
+                    np.zeros(0, np.uint32), instance_refs, triangles, 0)
     v32 = triangles.vertices
     # Per coordinate: numpy reductions over a length-3 axis are several times slower.
     v_min = np.minimum(np.minimum(v32[:, 0], v32[:, 1]), v32[:, 2]).astype(np.float64)
@@ -193,7 +220,6 @@ def build(triangles: Triangles, density: float = DEFAULT_DENSITY, memory_limit_m
 
     # Top level: every triangle against the top cells.
     everyone = np.arange(count, dtype=np.int64)
-    top_slack = magnitude_slack + 1e-4 * cell
     tri_of_top, top_xyz, _ = overlapping_cells(v32, v_min, v_max, everyone, lo, cell, top_dims, top_slack,
                                                lambda pairs: memory_check(pairs, top_cells, "top"))
     top_id = top_xyz[:, 0] + nx * (top_xyz[:, 1] + ny * top_xyz[:, 2])
@@ -203,6 +229,12 @@ def build(triangles: Triangles, density: float = DEFAULT_DENSITY, memory_limit_m
     wide = (v_max - v_min) > LARGE_TRIANGLE_SHARE * cell
     large = (wide[:, 0] | wide[:, 1] | wide[:, 2])[tri_of_top]
     large_tri, large_top = tri_of_top[large], top_id[large]  # still grouped by top cell
+    # Each top cell's instances after its large triangles (a stable sort keeps both orders).
+    large_top = np.concatenate([large_top, instance_top])
+    grouped = radix_argsort(large_top, top_cells)
+    large_tri = np.concatenate([large_tri.astype(np.uint32), instance_refs])[grouped]
+    large_top = large_top[grouped]
+    del grouped
     tri_of_top, top_id, top_xyz = tri_of_top[~large], top_id[~large], top_xyz[~large]
     del large
     held = np.bincount(top_id, minlength=top_cells)
@@ -256,6 +288,33 @@ def build(triangles: Triangles, density: float = DEFAULT_DENSITY, memory_limit_m
                 per_top_cell(leaf_res, 3, np.int32), per_top_cell(box_lo, 3, np.float64),
                 per_top_cell(leaf_size, 3, np.float64), large_first.astype(np.uint32).reshape(shape),
                 large_count.astype(np.uint32).reshape(shape), ref_first, ref_count, references, triangles, candidates)
+
+
+def _bounds(triangles: Triangles, instance_boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = triangles.bounds()
+    if not instance_boxes.size:
+        return lo, hi
+    boxes_lo, boxes_hi = instance_boxes[:, 0].min(axis=0), instance_boxes[:, 1].max(axis=0)
+    if not triangles.count:
+        return boxes_lo, boxes_hi
+    return np.minimum(lo, boxes_lo), np.maximum(hi, boxes_hi)
+
+
+def _instance_cells(boxes: np.ndarray, lo: np.ndarray, cell: np.ndarray, dims: np.ndarray,
+                    slack: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(top cell, reference) pairs of the instances whose (grown) boxes meet each top
+    cell, grouped by top cell: a box meets exactly the cells of its range of cells."""
+    if not boxes.size:
+        return np.zeros(0, np.int64), np.zeros(0, np.uint32)
+    top = np.asarray(dims) - 1
+    c0 = np.clip(np.floor((boxes[:, 0] - slack - lo) / cell), 0, top).astype(np.int64)
+    c1 = np.clip(np.floor((boxes[:, 1] + slack - lo) / cell), 0, top).astype(np.int64)
+    span = c1 - c0 + 1
+    which, local = expand_ranges(span.prod(axis=1))
+    xyz = c0[which] + cell_of(local, span[which])
+    top_id = xyz[:, 0] + dims[0] * (xyz[:, 1] + dims[1] * xyz[:, 2])
+    order = radix_argsort(top_id, int(np.prod(dims)))
+    return top_id[order], (INSTANCE_REFERENCE | which[order]).astype(np.uint32)
 
 
 def expand_ranges(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -15,9 +15,9 @@ import numpy as np
 
 from .. import gl
 from ..errors import GILayersError
+from ..gpu_layout import LIGHT_TEXELS
 from ..scene import AREA_SHAPES, LIGHT_TYPES, Lights
 
-LIGHT_TEXELS = 6  # LIGHT_TEXELS in lights.glsl
 POINT, SUN, SPOT, AREA = (LIGHT_TYPES.index(k) for k in ("POINT", "SUN", "SPOT", "AREA"))
 
 
@@ -85,8 +85,7 @@ def light_texture(lights: Lights):
             f"{lights.count} lights do not fit in one row of this GPU's textures "
             f"(at most {ctx.info['GL_MAX_TEXTURE_SIZE'] // LIGHT_TEXELS})"
         )
-    tex = ctx.texture((data.shape[1], 1), 4, data.tobytes(), dtype="f4")
-    tex.filter = (ctx.NEAREST, ctx.NEAREST)
+    tex = gl.data_texture((data.shape[1], 1), 4, data.tobytes())
     return tex, {"u_light_count": lights.count}
 
 

@@ -35,8 +35,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from typing import TYPE_CHECKING
+
 from .. import gl
-from .gpu import GridTextures, Hits, _ray_textures
+from ..gpu_layout import NO_INSTANCE, NO_TRIANGLE, RAY_ACTIVE, RAY_WAIT
+from ..scene import VISIBLE_ALL
+from .rays import Hits, ray_textures
+
+if TYPE_CHECKING:
+    from .gpu import GridTextures
 
 # Cells the traverser walks per pass before it hands the ray back still active: bounds
 # a pass's length (GPU watchdogs) while keeping the number of passes small.
@@ -44,7 +51,6 @@ MAX_STEPS_PER_PASS = 64
 # Rounds after which the loop is given up as a bug: a ray crosses at most nx + ny + nz
 # cells, and every round moves each unfinished ray on by at least one.
 PASS_SAFETY_FACTOR = 4
-RAY_ACTIVE, RAY_WAIT = 0, 1  # grid.glsl's states
 
 # moderngl (5.x) cannot delete a query object: one per context is made and kept.
 _queries: dict[int, object] = {}
@@ -61,29 +67,28 @@ def _query(ctx):
 def _state_set(ctx, size, depth):
     """Three state textures (see ``stages.glsl``) and one framebuffer over them and the
     shared mask ``depth`` (tested, never written, by the stage passes)."""
-    textures = [ctx.texture(size, 4, dtype="f4"), ctx.texture(size, 4, dtype="f4"), ctx.texture(size, 4, dtype="u4")]
-    for tex in textures:
-        tex.filter = (ctx.NEAREST, ctx.NEAREST)
+    textures = [gl.data_texture(size, 4), gl.data_texture(size, 4), gl.data_texture(size, 4, dtype="u4")]
     fbo = ctx.framebuffer(color_attachments=textures, depth_attachment=depth)
     fbo.depth_mask = False
     return textures, fbo
 
 
 def trace_staged(grid: GridTextures, origins: np.ndarray, directions: np.ndarray, tmin: np.ndarray,
-                 tmax: np.ndarray, any_hit: bool = False, stats: dict | None = None) -> Hits:
+                 tmax: np.ndarray, any_hit: bool = False, stats: dict | None = None,
+                 visibility: int = VISIBLE_ALL) -> Hits:
     """The same contract as ``gpu.trace_rays`` (arrays already float32 and broadcast).
 
     ``stats``, when given, receives ``iterations`` (intersector + traverser rounds)
     and ``unfinished`` (the query's count after each round): what the benchmark reports.
     """
     with gl.current():  # current for this call (and restored after), also when called on its own
-        return _trace_staged(grid, origins, directions, tmin, tmax, any_hit, stats)
+        return _trace_staged(grid, origins, directions, tmin, tmax, any_hit, stats, visibility)
 
 
-def _trace_staged(grid, origins, directions, tmin, tmax, any_hit, stats) -> Hits:
+def _trace_staged(grid, origins, directions, tmin, tmax, any_hit, stats, visibility) -> Hits:
     ctx = gl.context()
     n = origins.shape[0]
-    size, (o_tex, d_tex) = _ray_textures(origins, directions, tmin, tmax)
+    size, (o_tex, d_tex) = ray_textures(origins, directions, tmin, tmax)
     depth = ctx.depth_texture(size)
     sets = [_state_set(ctx, size, depth), _state_set(ctx, size, depth)]
     mark = ctx.texture(size, 1, dtype="f1")
@@ -122,7 +127,7 @@ def _trace_staged(grid, origins, directions, tmin, tmax, any_hit, stats) -> Hits
                 raise RuntimeError(f"staged traversal did not finish in {limit} rounds ({unfinished} rays left)")
             gl.fullscreen("raytrace/stage_intersect.frag", sets[1 - current][1],
                           {**rays, **state_of(current), **grid.textures()},
-                          {**common_uniforms, "u_any_hit": bool(any_hit)})
+                          {**common_uniforms, "u_any_hit": bool(any_hit), "u_ray_mask": int(visibility)})
             current = 1 - current
             gl.fullscreen("raytrace/stage_traverse.frag", sets[1 - current][1],
                           {**rays, **state_of(current), **grid.textures()},
@@ -151,7 +156,7 @@ def _trace_staged(grid, origins, directions, tmin, tmax, any_hit, stats) -> Hits
     hit = np.where(final[:, None], hit[current], hit[1 - current])
     info = np.where(final[:, None], info[current], info[1 - current])
     triangle = info[:, 2].copy()
-    found = triangle != 0xFFFFFFFF
+    found = triangle != NO_TRIANGLE
     t = np.where(found, hit[:, 0], tmax).astype(np.float32)
     uv = np.where(found[:, None], hit[:, 1:3], 0.0).astype(np.float32)
-    return Hits(t, triangle, uv)
+    return Hits(t, triangle, uv, np.where(found, info[:, 3], NO_INSTANCE).astype(np.uint32))

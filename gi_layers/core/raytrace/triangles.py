@@ -1,7 +1,8 @@
 """The scene as one list of camera-relative triangles: what the ray tracer intersects.
 
-The G-buffer draws each mesh once per instance; a ray tracer cannot, so instances are
-flattened here. Flattening is done in float64 from the camera-relative instance
+The G-buffer draws each mesh once per instance; the ray tracer either flattens an
+instanced mesh here, one copy per instance, or keeps it once in object space
+(``instances.py``), which pays where a mesh has many instances. Flattening is done in float64 from the camera-relative instance
 matrices and only then rounded to float32, so a scene 1e5 units from the world origin
 is traced with the precision of one at the origin (Cycles flattens into float32 world
 space and loses it).
@@ -16,6 +17,7 @@ geometric normal is after its negative-scale flip.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Collection
 
 import numpy as np
 
@@ -47,9 +49,11 @@ DEFAULT_TERMINATOR_OFFSET = 0.1  # Blender's default Object.shadow_terminator_ge
 FLATTEN_CHUNK = 1 << 20  # triangles transformed at once: bounds the float64 temporaries
 
 
-def flatten(scene: SceneArrays, box: tuple[np.ndarray, np.ndarray] | None = None) -> Triangles:
-    """Every instance's triangles in view space; only those whose bounding box meets
-    ``box`` (lo, hi) when it is given (the region the requested rays can reach).
+def flatten(scene: SceneArrays, box: tuple[np.ndarray, np.ndarray] | None = None,
+            meshes: Collection[int] | None = None) -> Triangles:
+    """Every instance's triangles in view space (of the meshes indexed by ``meshes``,
+    when given); only those whose bounding box meets ``box`` (lo, hi) when it is given
+    (the region the requested rays can reach).
 
     Vectorised over the instances of each mesh (in chunks): a field of 100k
     instances costs array operations, not 100k Python iterations. Instances whose
@@ -58,14 +62,11 @@ def flatten(scene: SceneArrays, box: tuple[np.ndarray, np.ndarray] | None = None
     offsets = scene.instance_terminator_offset
     vertex_chunks, normal_chunks, offset_chunks, instance_chunks = [], [], [], []
     matrices = scene.instance_to_camera
-    dets = np.linalg.det(matrices[:, :3, :3]) if matrices.size else np.zeros(0)
+    dets = determinants(scene)
     for mesh_index, mesh in enumerate(scene.meshes):
-        if mesh.triangle_count == 0:
+        if meshes is not None and mesh_index not in meshes:
             continue
-        # A zero-scale instance has no area to hit (the G-buffer skips it too).
-        chosen = np.flatnonzero((scene.instance_mesh == mesh_index) & np.isfinite(dets) & (dets != 0))
-        if box is not None and chosen.size:
-            chosen = chosen[_instances_meeting(mesh, matrices[chosen], box)]
+        chosen = placed_instances(scene, mesh_index, dets, box)
         if not chosen.size:
             continue
         # np.take on flat indices: several times faster than fancy indexing with (T, 3).
@@ -110,9 +111,28 @@ def flatten(scene: SceneArrays, box: tuple[np.ndarray, np.ndarray] | None = None
                      instance, visibility)
 
 
-def _instances_meeting(mesh, matrices: np.ndarray, box) -> np.ndarray:
-    """Mask of instances whose transformed mesh bounding box meets ``box``."""
+def determinants(scene: SceneArrays) -> np.ndarray:
+    """(I,) determinants of the instances' linear parts: negative for a mirrored one."""
+    matrices = scene.instance_to_camera
+    return np.linalg.det(matrices[:, :3, :3]) if matrices.size else np.zeros(0)
+
+
+def placed_instances(scene: SceneArrays, mesh_index: int, dets: np.ndarray,
+                     box: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
+    """The instances of a mesh the tracer needs: not of zero scale (no area to hit; the
+    G-buffer skips them too), and with a bounding box meeting ``box`` when given."""
+    if scene.meshes[mesh_index].triangle_count == 0:
+        return np.zeros(0, np.int64)
+    chosen = np.flatnonzero((scene.instance_mesh == mesh_index) & np.isfinite(dets) & (dets != 0))
+    if box is not None and chosen.size:
+        boxes = instance_boxes(scene.meshes[mesh_index], scene.instance_to_camera[chosen])
+        chosen = chosen[(boxes[:, 1] >= box[0]).all(axis=1) & (boxes[:, 0] <= box[1]).all(axis=1)]
+    return chosen
+
+
+def instance_boxes(mesh, matrices: np.ndarray) -> np.ndarray:
+    """(K, 2, 3) view-space bounding boxes (low, high) of a mesh placed by ``matrices``."""
     lo, hi = mesh.vertex_positions.min(axis=0).astype(np.float64), mesh.vertex_positions.max(axis=0).astype(np.float64)
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     placed = np.einsum("kij,cj->kci", matrices[:, :3, :3], corners) + matrices[:, None, :3, 3]
-    return (placed.max(axis=1) >= box[0]).all(axis=1) & (placed.min(axis=1) <= box[1]).all(axis=1)
+    return np.stack([placed.min(axis=1), placed.max(axis=1)], axis=1)

@@ -27,7 +27,7 @@
 // Across a mesh border there is no neighbour: the texel is extended (Blender leaves
 // it unbaked, a hole in the margin that mip-maps would bleed).
 // Only triangles on an island's border can be nearest to a texel outside the islands,
-// so only they are drawn margin-wide (gi_layers/core/bake.py, uv_border).
+// so only they are drawn margin-wide (gi_layers/core/bake/topology.py, uv_border).
 
 #include "bake/uv_triangle.glsl"
 
@@ -73,7 +73,7 @@ void main() {
     if (u_adjacent == 1) {
         uvec4 adj = texelFetch(u_bake_adjacent, bake_texel(v_triangle, 1, 0), 0);
         uint other = adj[edge];
-        if (other != BAKE_NONE) {
+        if (other != NO_TRIANGLE) {
             uint pair = (adj.w >> (4u * uint(edge))) & 15u;
             int ca = int(pair & 3u), cb = int(pair >> 2u);
             vec2 u[3];

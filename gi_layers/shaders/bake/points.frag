@@ -15,8 +15,6 @@ uniform sampler2D u_locator;        // x triangle (uint bits), y, z weights of c
 uniform sampler2D u_bake_vertices;  // 3 texels per triangle (BAKE_ROW_BITS per row), frame space; v0.w: terminator cutoff
 uniform sampler2D u_bake_normals;   // corner normals, same layout
 
-#define BAKE_ROW_BITS 10
-
 layout(location = 0) out vec4 out_position;
 layout(location = 1) out vec4 out_normal;
 layout(location = 2) out vec4 out_geometric;

@@ -57,7 +57,7 @@ void main() {
     out_link = vec4(0.0);
     uvec4 adj = texelFetch(u_bake_adjacent, bake_texel(v_triangle, 1, 0), 0);
     uint other = adj[edge];
-    if (other == BAKE_NONE) return;
+    if (other == NO_TRIANGLE) return;
     uint pair = (adj.w >> (4u * uint(edge))) & 15u;
     int ca = int(pair & 3u), cb = int(pair >> 2u);
     vec2 u[3];

@@ -2,7 +2,7 @@
 // The denoiser's seam links (bake/seams.frag): one box per island-border triangle, its
 // UV bounds grown by u_reach texels, drawn instanced into a tile of the denoising
 // canvas, where each island sits moved by its own whole-texel offset
-// (gi_layers/core/bake_denoise.py) so that every island has room around it.
+// (gi_layers/core/bake/uv_denoise.py) so that every island has room around it.
 
 #include "bake/uv_triangle.glsl"
 

@@ -1,17 +1,14 @@
 // The baked meshes' triangles in UV space, for rasterizing a UV layout
-// (bake/locate.vert/.frag, bake/coverage.frag). Layout (gi_layers/core/bake.py, BakeTextures):
+// (bake/locate.vert/.frag, bake/coverage.frag). Layout (gi_layers/core/bake/upload.py, BakeTextures):
 //   u_bake_uvs       RGBA32F, 2 texels per triangle: (uv0, uv1), (uv2, 0, 0), in texel
 //                    units of the whole image (u * width, v * height)
 //   u_bake_adjacent  RGBA32UI, 1 texel per triangle: x, y, z the triangle across edges
-//                    0-1, 1-2, 2-0 in 3D (BAKE_NONE: a mesh border); w packs, 4 bits per
+//                    0-1, 1-2, 2-0 in 3D (NO_TRIANGLE: a mesh border); w packs, 4 bits per
 //                    edge, which corners of that triangle hold the edge's two vertices
 // Triangle t lives in row t >> BAKE_ROW_BITS.
 
 uniform sampler2D u_bake_uvs;
 uniform usampler2D u_bake_adjacent;
-
-#define BAKE_ROW_BITS 10
-#define BAKE_NONE 0xFFFFFFFFu
 
 ivec2 bake_texel(uint tri, int per_triangle, int k) {
     return ivec2(int(tri & ((1u << BAKE_ROW_BITS) - 1u)) * per_triangle + k, int(tri >> BAKE_ROW_BITS));

@@ -9,12 +9,20 @@
 //   u_grid_leaves    usampler2D RG32UI: per leaf (first reference, reference count),
 //                    row-major, GRID_LEAF_ROW_BITS bits of leaf index per row
 //   u_grid_refs      usampler2D R32UI:  triangle indices grouped by leaf, then each
-//                    top cell's large triangles; row-major, GRID_REF_ROW_BITS bits of
+//                    top cell's large list (its large triangles, then its instances as
+//                    INSTANCE_REFERENCE | instance); row-major, GRID_REF_ROW_BITS bits of
 //                    index per row
 //   u_tri_vertices   sampler2D RGBA32F: 3 texels per triangle (v0, v1, v2; view space),
 //                    GRID_TRI_ROW_BITS bits of triangle index per row; v0.w holds the
 //                    triangle's terminator offset cutoff
 //   u_grid_lo, u_grid_cell, u_grid_dims: the top grid's box and cells
+//   u_instances      usampler2D RGBA32UI: INSTANCE_TEXELS per instance (see Instance)
+//   u_meshes         usampler2D RGBA32UI: MESH_TEXELS per instanced mesh: its grid's
+//                    corner (float bits) and first top cell; cell size and packed dims
+//   u_mesh_cells     usampler2D RGBA32UI: MESH_CELL_TEXELS per mesh top cell: as in
+//                    u_grid_cells, then its leaf grid's corner and cell size (float bits)
+// An instanced mesh's leaves, references and triangles (object space) sit in the same
+// textures as the world's, after them.
 //
 // Stages, as in the lecture this project grew from: voxel precalculation (grid_enter:
 // clip the ray to the grid's box, find the entry cell, or report the ray dead), the
@@ -23,6 +31,8 @@
 // (grid_intersect_cell: the same DDA through the top cell's leaf grid, testing every
 // triangle of each leaf it crosses, watertight). rt_stage_*.frag run the stages as
 // separate passes over textures of ray states; grid_trace loops them in one shader.
+// An instance in a top cell's large list is traced by trace_instance: the ray is moved
+// into the instance's object space and walks the mesh's own two-level grid there.
 
 uniform usampler3D u_grid_cells;
 uniform sampler3D u_grid_leaf_lo;
@@ -33,31 +43,24 @@ uniform sampler2D u_tri_vertices;
 uniform vec3 u_grid_lo;
 uniform vec3 u_grid_cell;
 uniform ivec3 u_grid_dims;
+uniform usampler2D u_instances;
+uniform usampler2D u_meshes;
+uniform usampler2D u_mesh_cells;
 
-#define GRID_REF_ROW_BITS 12
-#define GRID_LEAF_ROW_BITS 12
-#define GRID_TRI_ROW_BITS 10
+// GRID_*_ROW_BITS (rows of the data textures), NO_TRIANGLE, the ray states RAY_ACTIVE,
+// RAY_WAIT, RAY_DEAD, RAY_INACTIVE, RAY_OVERFLOW and the RAY_VISIBLE_* bits are defined in
+// gi_layers/core/gpu_layout.py and injected into every program.
 #define GRID_INFINITY 3.0e38
-
-// Ray states (the seed's): still traversing, waiting at a cell with triangles to test,
-// missed the grid, hit something, left the grid without a hit.
-#define RAY_ACTIVE 0
-#define RAY_WAIT 1
-#define RAY_DEAD 2
-#define RAY_INACTIVE 3
-#define RAY_OVERFLOW 4
 
 // Ray visibility (Blender's Object ray visibility; VISIBLE_* in gi_layers/core/scene.py):
 // each triangle carries its object's bits in v1.w, and a ray skips triangles without
 // the bit of its kind. Set grid_ray_mask before tracing: camera rays need CAMERA, AO
 // and shadow rays SHADOW (as in Cycles, where AO rays are shadow rays), mirror rays
 // GLOSSY, refracted rays TRANSMISSION. The default sees everything.
-#define RAY_VISIBLE_CAMERA 1u
-#define RAY_VISIBLE_SHADOW 2u
-#define RAY_VISIBLE_DIFFUSE 4u
-#define RAY_VISIBLE_GLOSSY 8u
-#define RAY_VISIBLE_TRANSMISSION 16u
 uint grid_ray_mask = 0xFFFFFFFFu;
+// The instance of the best hit so far (NO_INSTANCE: a world-space triangle), kept
+// beside the hit's triangle by every function that updates the hit.
+uint grid_hit_instance = NO_INSTANCE;
 
 // Texel k of item `index` in a texture of rows holding 2^row_bits items of `per` texels
 // each (gi_layers/core/raytrace/gpu.py lays the data textures out so).
@@ -130,12 +133,10 @@ struct GridRay {
     float t_end;   // the ray's last distance inside the grid (and its tmax)
 };
 
-// Voxel precalculation for a grid of `dims` cells of size `cell` from corner `lo`:
-// clip [tmin, tmax] to its box (slabs, with axis-parallel rays handled without
-// dividing by zero) and find the cell the ray starts in.
-bool dda_enter(vec3 o, vec3 d, float tmin, float tmax, vec3 lo, vec3 cell, ivec3 dims, out GridRay g) {
-    vec3 hi = lo + cell * vec3(dims);
-    float t0 = tmin, t1 = tmax;
+// The part (t0, t1) of [tmin, tmax] inside the box lo..hi (slabs; an axis-parallel ray
+// is inside or outside a slab without dividing by zero), or false when there is none.
+bool box_clip(vec3 o, vec3 d, float tmin, float tmax, vec3 lo, vec3 hi, out float t0, out float t1) {
+    t0 = tmin; t1 = tmax;
     for (int i = 0; i < 3; i++) {
         if (d[i] == 0.0) {
             if (o[i] < lo[i] || o[i] > hi[i]) return false;
@@ -145,7 +146,14 @@ bool dda_enter(vec3 o, vec3 d, float tmin, float tmax, vec3 lo, vec3 cell, ivec3
             t1 = min(t1, max(ta, tb));
         }
     }
-    if (t0 > t1) return false;
+    return t0 <= t1;
+}
+
+// Voxel precalculation for a grid of `dims` cells of size `cell` from corner `lo`:
+// clip [tmin, tmax] to its box and find the cell the ray starts in.
+bool dda_enter(vec3 o, vec3 d, float tmin, float tmax, vec3 lo, vec3 cell, ivec3 dims, out GridRay g) {
+    float t0, t1;
+    if (!box_clip(o, d, tmin, tmax, lo, lo + cell * vec3(dims), t0, t1)) return false;
     vec3 p = o + d * t0;
     g.cell = clamp(ivec3(floor((p - lo) / cell)), ivec3(0), dims - 1);
     for (int i = 0; i < 3; i++) {
@@ -192,13 +200,13 @@ bool top_cell_occupied(ivec3 cell) {
 
 // The triangles of references [first, first + count), keeping the nearest hit so far
 // in (best_t, best_tri, best_uv). True when any_hit and something was hit.
-bool intersect_references(vec3 o, RayShear r, float tmin, bool any_hit, uint first, uint count,
+bool intersect_references(vec3 o, RayShear r, float tmin, bool any_hit, uint first, uint count, uint instance,
                           inout float best_t, inout uint best_tri, inout vec2 best_uv) {
     for (uint k = first; k < first + count; k++) {
         uint tri = reference(k);
         float t; vec2 uv;
         if (intersect_triangle(o, r, tri, tmin, best_t, t, uv)) {
-            best_t = t; best_tri = tri; best_uv = uv;
+            best_t = t; best_tri = tri; best_uv = uv; grid_hit_instance = instance;
             if (any_hit) return true;
         }
     }
@@ -209,42 +217,153 @@ uvec2 leaf_references(uint leaf) {
     return texelFetch(u_grid_leaves, row_texel(leaf, GRID_LEAF_ROW_BITS, 1, 0), 0).rg;
 }
 
-// The intersector: test the current top cell's large triangles, then walk its leaf
-// grid, if it has one (the same DDA, over the part of the ray inside the top cell and
-// before the best hit so far), testing each leaf's triangles. With any_hit the first
-// hit ends the search. Returns true when the search is over: a hit inside the leaf
-// being tested (a hit beyond a leaf's exit may be beaten by a triangle of a later leaf,
-// and one beyond the top cell's exit by a later top cell, so it waits until the ray
-// gets there).
+// The walk through one top cell's leaf grid (the same DDA, over the part of the ray
+// inside the top cell and before the best hit so far), testing each leaf's triangles.
+// True when the search is over: a hit inside the leaf being tested (a hit beyond a
+// leaf's exit may be beaten by a triangle of a later leaf, and one beyond the top
+// cell's exit by a later top cell, so it waits until the ray gets there), or with
+// any_hit, any hit. A thin leaf grid may reach a little beyond its top cell, into space
+// another top cell answers for: no hit is final past the top cell's exit.
+bool walk_leaves(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, uvec4 top, vec3 leaf_lo, vec3 leaf_cell,
+                 float top_exit, float t_end, uint instance, inout float best_t, inout uint best_tri, inout vec2 best_uv) {
+    ivec3 leaf_dims = unpack_10_10_10(top.y);
+    GridRay leaf;
+    if (!dda_enter(o, d, tmin, min(min(top_exit, t_end), best_t), leaf_lo, leaf_cell, leaf_dims, leaf)) return false;
+    int most = leaf_dims.x + leaf_dims.y + leaf_dims.z + 3;  // a ray crosses at most this many leaves
+    for (int i = 0; i < most; i++) {
+        uint index = top.x + uint(leaf.cell.x + leaf_dims.x * (leaf.cell.y + leaf_dims.y * leaf.cell.z));
+        uvec2 range = leaf_references(index);
+        if (intersect_references(o, r, tmin, any_hit, range.x, range.y, instance, best_t, best_tri, best_uv)) return true;
+        if (best_tri != NO_TRIANGLE && best_t <= min(cell_exit(leaf), top_exit)) return true;
+        if (!dda_step(d, leaf_cell, leaf_dims, leaf)) break;
+    }
+    return false;
+}
+
+// An instance as the shaders read it. to_object and to_view are the rows of the 3x4
+// affine maps view -> object and object -> view (from the float64 camera-relative
+// matrix, rounded once); flags: the VISIBLE_* bits, | INSTANCE_MIRRORED when the map
+// reverses orientation.
+struct Instance {
+    vec4 to_object[3];
+    vec4 to_view[3];
+    uint mesh;
+    uint flags;
+    float offset_cutoff;
+    uint scene_index;
+};
+
+uvec4 instance_texel(uint k, int i) {
+    return texelFetch(u_instances, row_texel(k, INSTANCE_ROW_BITS, INSTANCE_TEXELS, i), 0);
+}
+
+Instance load_instance(uint k) {
+    Instance inst;
+    for (int i = 0; i < 3; i++) {
+        inst.to_object[i] = uintBitsToFloat(instance_texel(k, i));
+        inst.to_view[i] = uintBitsToFloat(instance_texel(k, 3 + i));
+    }
+    uvec4 meta = instance_texel(k, 6);
+    inst.mesh = meta.x; inst.flags = meta.y; inst.offset_cutoff = uintBitsToFloat(meta.z); inst.scene_index = meta.w;
+    return inst;
+}
+
+vec3 affine_point(vec4 rows[3], vec3 p) {
+    return vec3(dot(rows[0].xyz, p) + rows[0].w, dot(rows[1].xyz, p) + rows[1].w, dot(rows[2].xyz, p) + rows[2].w);
+}
+
+vec3 affine_vector(vec4 rows[3], vec3 v) {
+    return vec3(dot(rows[0].xyz, v), dot(rows[1].xyz, v), dot(rows[2].xyz, v));
+}
+
+// The instance's ray: traced through its mesh's grid in object space, over
+// (tmin, tmax] and before the best hit so far. The walk starts where the ray enters the
+// mesh's box, so object-space coordinates stay of the mesh's size however far away the
+// ray began (grid.py sizes the cells' float32 slack for that); distances are kept
+// relative to that entry and turned back into the ray's t. True on a hit in this
+// instance (the best hit is then updated and grid_hit_instance is k).
+bool trace_instance(uint k, vec3 o, vec3 d, float tmin, float tmax, bool any_hit,
+                    inout float best_t, inout uint best_tri, inout vec2 best_uv) {
+    uvec4 meta = instance_texel(k, 6);
+    if ((meta.y & grid_ray_mask & ~INSTANCE_MIRRORED) == 0u) return false;
+    vec4 to_object[3];
+    for (int i = 0; i < 3; i++) to_object[i] = uintBitsToFloat(instance_texel(k, i));
+    vec3 mo = affine_point(to_object, o), md = affine_vector(to_object, d);
+    uvec4 h0 = texelFetch(u_meshes, row_texel(meta.x, MESH_ROW_BITS, MESH_TEXELS, 0), 0);
+    uvec4 h1 = texelFetch(u_meshes, row_texel(meta.x, MESH_ROW_BITS, MESH_TEXELS, 1), 0);
+    vec3 lo = uintBitsToFloat(h0.xyz), cell = uintBitsToFloat(h1.xyz);
+    ivec3 dims = unpack_10_10_10(h1.w);
+    float t0, t1;
+    if (!box_clip(mo, md, tmin, min(tmax, best_t), lo, lo + cell * vec3(dims), t0, t1)) return false;
+    vec3 so = mo + md * t0;
+    float start = tmin - t0, entry_best = best_t - t0;
+    float local_t = entry_best; uint local_tri = best_tri; vec2 local_uv = best_uv;
+    GridRay g;
+    if (!dda_enter(so, md, start, t1 - t0, lo, cell, dims, g)) return false;
+    RayShear r = ray_shear(md);
+    int most = dims.x + dims.y + dims.z + 3;
+    for (int i = 0; i < most; i++) {
+        uint index = h0.w + uint(g.cell.x + dims.x * (g.cell.y + dims.y * g.cell.z));
+        uvec4 top = texelFetch(u_mesh_cells, row_texel(index, MESH_ROW_BITS, MESH_CELL_TEXELS, 0), 0);
+        if (top.y != 0u || top.w != 0u) {
+            float top_exit = cell_exit(g);
+            if (intersect_references(so, r, start, any_hit, top.z, top.w, k, local_t, local_tri, local_uv)) break;
+            if (top.y != 0u) {
+                vec3 leaf_lo = uintBitsToFloat(texelFetch(u_mesh_cells, row_texel(index, MESH_ROW_BITS, MESH_CELL_TEXELS, 1), 0).xyz);
+                vec3 leaf_cell = uintBitsToFloat(texelFetch(u_mesh_cells, row_texel(index, MESH_ROW_BITS, MESH_CELL_TEXELS, 2), 0).xyz);
+                if (walk_leaves(so, md, r, start, any_hit, top, leaf_lo, leaf_cell, top_exit, g.t_end, k,
+                                local_t, local_tri, local_uv)) break;
+            }
+            if (local_tri != NO_TRIANGLE && local_t <= top_exit) break;  // no later cell of this mesh can beat it
+        }
+        if (!dda_step(md, cell, dims, g)) break;
+    }
+    if (local_t == entry_best && local_tri == best_tri) return false;
+    best_t = local_t + t0; best_tri = local_tri; best_uv = local_uv;
+    return true;
+}
+
+// A world top cell's large list: large triangles, and instances (INSTANCE_REFERENCE).
+bool intersect_large_list(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, uint first, uint count, float tmax,
+                          inout float best_t, inout uint best_tri, inout vec2 best_uv) {
+    for (uint k = first; k < first + count; k++) {
+        uint ref = reference(k);
+        if ((ref & INSTANCE_REFERENCE) != 0u) {
+            if (trace_instance(ref & ~INSTANCE_REFERENCE, o, d, tmin, tmax, any_hit, best_t, best_tri, best_uv)
+                && any_hit) return true;
+            continue;
+        }
+        float t; vec2 uv;
+        if (intersect_triangle(o, r, ref, tmin, best_t, t, uv)) {
+            best_t = t; best_tri = ref; best_uv = uv; grid_hit_instance = NO_INSTANCE;
+            if (any_hit) return true;
+        }
+    }
+    return false;
+}
+
+// The intersector: test the current top cell's large list (large triangles and
+// instances, each over the ray's part inside the cell), then walk its leaf grid, if it
+// has one. With any_hit the first hit ends the search. Returns true when the search is
+// over (walk_leaves says when a hit is final).
 bool grid_intersect_cell(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, GridRay g,
                          inout float best_t, inout uint best_tri, inout vec2 best_uv) {
     uvec4 top = texelFetch(u_grid_cells, g.cell, 0);
-    if (intersect_references(o, r, tmin, any_hit, top.z, top.w, best_t, best_tri, best_uv)) return true;
-    // A hit is final once the walk has covered every distance before it: up to the
-    // current leaf's exit, and never past the top cell's (a thin leaf grid may reach
-    // a little beyond its top cell, into space another top cell answers for).
     float top_exit = cell_exit(g);
-    if (top.y == 0u) return best_tri != 0xFFFFFFFFu && best_t <= top_exit;  // no leaf grid
-    ivec3 leaf_dims = unpack_10_10_10(top.y);
-    vec3 leaf_lo = texelFetch(u_grid_leaf_lo, g.cell, 0).xyz;
-    vec3 leaf_cell = texelFetch(u_grid_leaf_size, g.cell, 0).xyz;
-    GridRay leaf;
-    if (dda_enter(o, d, tmin, min(min(top_exit, g.t_end), best_t), leaf_lo, leaf_cell, leaf_dims, leaf)) {
-        int most = leaf_dims.x + leaf_dims.y + leaf_dims.z + 3;  // a ray crosses at most this many leaves
-        for (int i = 0; i < most; i++) {
-            uint index = top.x + uint(leaf.cell.x + leaf_dims.x * (leaf.cell.y + leaf_dims.y * leaf.cell.z));
-            uvec2 range = leaf_references(index);
-            if (intersect_references(o, r, tmin, any_hit, range.x, range.y, best_t, best_tri, best_uv)) return true;
-            if (best_tri != 0xFFFFFFFFu && best_t <= min(cell_exit(leaf), top_exit)) return true;
-            if (!dda_step(d, leaf_cell, leaf_dims, leaf)) break;
-        }
+    if (intersect_large_list(o, d, r, tmin, any_hit, top.z, top.w, min(top_exit, g.t_end), best_t, best_tri, best_uv))
+        return true;
+    if (top.y != 0u) {
+        vec3 leaf_lo = texelFetch(u_grid_leaf_lo, g.cell, 0).xyz;
+        vec3 leaf_cell = texelFetch(u_grid_leaf_size, g.cell, 0).xyz;
+        if (walk_leaves(o, d, r, tmin, any_hit, top, leaf_lo, leaf_cell, top_exit, g.t_end, NO_INSTANCE,
+                        best_t, best_tri, best_uv)) return true;
     }
-    return best_tri != 0xFFFFFFFFu && best_t <= top_exit;
+    return best_tri != NO_TRIANGLE && best_t <= top_exit;
 }
 
 // The whole loop in one shader. Returns true on a hit with t in (tmin, tmax].
 bool grid_trace(vec3 o, vec3 d, float tmin, float tmax, bool any_hit, out float t, out uint tri, out vec2 uv) {
-    t = tmax; tri = 0xFFFFFFFFu; uv = vec2(0.0);
+    t = tmax; tri = NO_TRIANGLE; uv = vec2(0.0); grid_hit_instance = NO_INSTANCE;
     GridRay g;
     if (!grid_enter(o, d, tmin, tmax, g)) return false;
     RayShear r = ray_shear(d);
@@ -253,5 +372,5 @@ bool grid_trace(vec3 o, vec3 d, float tmin, float tmax, bool any_hit, out float 
         if (grid_intersect_cell(o, d, r, tmin, any_hit, g, t, tri, uv)) return true;
         if (!grid_step(d, g)) break;
     }
-    return tri != 0xFFFFFFFFu;
+    return tri != NO_TRIANGLE;
 }

@@ -34,11 +34,8 @@
 uniform sampler2D u_lights;
 uniform int u_light_count;
 
-#define LIGHT_TEXELS 6
-#define LIGHT_POINT 0
-#define LIGHT_SUN 1
-#define LIGHT_SPOT 2
-#define LIGHT_AREA 3
+// LIGHT_TEXELS and the kinds LIGHT_POINT, LIGHT_SUN, LIGHT_SPOT, LIGHT_AREA come from
+// gi_layers/core/gpu_layout.py.
 #define LIGHT_PI 3.14159265358979
 
 struct Light {

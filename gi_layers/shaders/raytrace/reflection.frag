@@ -1,7 +1,7 @@
 #version 410 core
 // One batch of reflection_rt: the colour a perfect mirror would show at each pixel
 // (gi_layers/core/passes/reflections.py defines it). Per sample: the camera ray's hit; a
-// glass-like hit (u_tri_shading.w = its IOR) reflects or refracts by Fresnel, any other
+// glass-like hit (its shading's w = its IOR) reflects or refracts by Fresnel, any other
 // first hit reflects as a perfect mirror about the shading normal; the path follows
 // glass interfaces up to u_max_depth and ends where it escapes (the world's colour) or
 // at the first opaque surface after the first hit, shaded with its emission plus its
@@ -27,7 +27,7 @@
 #include "raytrace/lights.glsl"
 
 uniform sampler2D u_previous;
-uniform sampler2D u_tri_shading;  // 2 texels per triangle: albedo.rgb, glass IOR (0: opaque); emission.rgb
+uniform sampler2D u_instance_shading;  // 2 texels per scene instance: albedo.rgb, glass IOR (0: opaque); emission.rgb
 uniform int u_first_sample;
 uniform int u_samples;
 uniform uint u_seed;
@@ -37,8 +37,14 @@ uniform int u_max_depth;
 
 out vec4 out_sum;
 
-vec4 shading_texel(uint tri, int k) {
-    return texelFetch(u_tri_shading, row_texel(tri, GRID_TRI_ROW_BITS, 2, k), 0);
+// The scene's instance a hit belongs to: an instance's record names it; a flattened
+// triangle carries it in v2.w (exact as a float below 2^24 instances).
+uint scene_instance(uint tri, uint instance) {
+    return instance != NO_INSTANCE ? instance_texel(instance, 6).w : uint(triangle_texel(tri, 2).w);
+}
+
+vec4 shading_texel(uint owner, int k) {
+    return texelFetch(u_instance_shading, row_texel(owner, SHADING_ROW_BITS, 2, k), 0);
 }
 
 vec3 random3(ivec2 texel, int sample_index, int dimension) {
@@ -68,9 +74,9 @@ vec3 cosine_direction(vec3 n, vec2 u) {
 }
 
 // Radiance leaving opaque surface s towards the path (see the header).
-vec3 shade(Surface s, uint tri, ivec2 texel, int sample_index) {
-    vec4 a = shading_texel(tri, 0);
-    vec3 radiance = shading_texel(tri, 1).rgb;
+vec3 shade(Surface s, uint owner, ivec2 texel, int sample_index) {
+    vec4 a = shading_texel(owner, 0);
+    vec3 radiance = shading_texel(owner, 1).rgb;
     if (max(max(a.r, a.g), a.b) <= 0.0) return radiance;
     vec3 direct = vec3(0.0);
     for (int l = 0; l < u_light_count; l++) {
@@ -107,17 +113,18 @@ void main() {
     if (!grid_trace(o0, d0, u_clip.x, u_clip.y, false, t0, tri0, uv0)) { out_sum = sum; return; }
     vec3 dir0 = normalize(d0);
     bool front0;
-    Surface first = hit_surface(tri0, uv0, dir0, front0);
+    uint owner0 = scene_instance(tri0, grid_hit_instance);
+    Surface first = hit_surface(tri0, grid_hit_instance, uv0, dir0, front0);
     for (int i = 0; i < u_samples; i++) {
         int k = u_first_sample + i;
         Surface s = first;
-        uint tri = tri0;
+        uint owner = owner0;
         bool front = front0;
         vec3 d = dir0;
         vec3 colour = vec3(0.0);
         for (int depth = 0; depth <= u_max_depth; depth++) {
-            float ior = shading_texel(tri, 0).w;
-            if (depth > 0 && ior <= 0.0) { colour = shade(s, tri, texel, k); break; }
+            float ior = shading_texel(owner, 0).w;
+            if (depth > 0 && ior <= 0.0) { colour = shade(s, owner, texel, k); break; }
             if (depth == u_max_depth) break;  // out of interfaces: black, as a renderer's bounce limit
             float cos_i = -dot(d, s.n);
             if (ior > 0.0) {
@@ -134,8 +141,8 @@ void main() {
             }
             float t; uint hit; vec2 uv;
             if (!grid_trace(bounce_origin(s, d), d, 0.0, GRID_INFINITY, false, t, hit, uv)) { colour = u_world; break; }
-            tri = hit;
-            s = hit_surface(hit, uv, d, front);
+            owner = scene_instance(hit, grid_hit_instance);
+            s = hit_surface(hit, grid_hit_instance, uv, d, front);
         }
         sum.rgb += colour;
     }

@@ -17,7 +17,7 @@ void main() {
     StagedRay r = load_ray(texel);
     if (r.state == uint(RAY_ACTIVE)) {
         vec3 d = texelFetch(u_ray_direction, texel, 0).xyz;
-        bool carries_hit = r.best_tri != 0xFFFFFFFFu;
+        bool carries_hit = r.best_tri != NO_TRIANGLE;
         for (int i = 0; i < u_max_steps; i++) {
             if (!grid_step(d, r.g)) {
                 r.state = carries_hit ? uint(RAY_INACTIVE) : uint(RAY_OVERFLOW);

@@ -26,7 +26,7 @@ void main() {
     grid_ray_mask = RAY_VISIBLE_CAMERA;
     if (!grid_trace(o, d, u_clip.x, u_clip.y, false, t, tri, uv)) return;
     bool front;
-    Surface s = hit_surface(tri, uv, d, front);
+    Surface s = hit_surface(tri, grid_hit_instance, uv, d, front);
     out_position = vec4(s.p, 1.0);
     out_normal = vec4(s.n, s.offset_cutoff);
     out_geometric = vec4(s.ng, s.magnitude);

@@ -1,0 +1,90 @@
+"""The G-buffer's meshes on the GPU, kept from one frame to the next (``MeshUploads``):
+frame-lifetime objects are the frame's, these outlive it."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import gl
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    return a is b or (a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b))
+
+
+class MeshUpload:
+    """One mesh's arrays on the GPU, with the arrays they were made from."""
+
+    def __init__(self, ctx, mesh):
+        self.source = (mesh.vertex_positions, mesh.corner_vertices, mesh.corner_normals, mesh.triangles)
+        self.positions = position_texture(ctx, mesh.vertex_positions)
+        self.corner_vertices = ctx.buffer(mesh.corner_vertices)
+        self.corner_normals = ctx.buffer(mesh.corner_normals)
+        self.triangles = ctx.buffer(mesh.triangles)
+        self.reused = False
+
+    def holds(self, mesh) -> bool:
+        return all(_same(a, b) for a, b in zip(self.source, (mesh.vertex_positions, mesh.corner_vertices,
+                                                            mesh.corner_normals, mesh.triangles), strict=True))
+
+    def release(self) -> None:
+        for obj in (self.positions, self.corner_vertices, self.corner_normals, self.triangles):
+            obj.release()
+
+
+class MeshUploads:
+    """The meshes drawn in the last frame, kept on the GPU for the next one.
+
+    An animation re-extracts every frame, but most meshes do not change between
+    frames (only transforms and the camera move): a mesh whose arrays equal last
+    frame's (compared exactly, a memory compare, far cheaper than an upload on a real
+    GPU) is drawn from the buffers already there. Only meshes drawn in the latest frame
+    are kept, so the cache never holds more than one frame's geometry.
+    """
+
+    def __init__(self):
+        self.entries: dict[str, MeshUpload] = {}
+        gl.on_release(self.clear)
+
+    def get(self, ctx, mesh) -> MeshUpload:
+        entry = self.entries.get(mesh.name)
+        if entry is not None and entry.holds(mesh):
+            entry.reused = True
+            return entry
+        if entry is not None:
+            entry.release()
+        entry = self.entries[mesh.name] = MeshUpload(ctx, mesh)
+        return entry
+
+    def keep_only(self, drawn: list) -> tuple[int, int]:
+        """Drop what this frame did not draw; returns (uploaded, reused) counts."""
+        kept = {id(u) for u in drawn}
+        for name in [n for n, u in self.entries.items() if id(u) not in kept]:
+            self.entries.pop(name).release()
+        reused = sum(1 for u in drawn if u.reused)
+        for u in drawn:
+            u.reused = False
+        return len(drawn) - reused, reused
+
+    def clear(self) -> None:
+        for entry in self.entries.values():
+            entry.release()
+        self.entries.clear()
+
+
+UPLOADS = MeshUploads()
+
+
+POSITION_TEXTURE_WIDTH = 4096  # texels per row; 16384 rows reach 67M vertices
+
+
+def position_texture(ctx, positions: np.ndarray):
+    """Vertex positions as an RGB32F texture, row-major, padded to whole rows."""
+    count = max(1, positions.shape[0])
+    width = min(count, POSITION_TEXTURE_WIDTH)
+    rows = -(-count // width)
+    data = np.zeros((rows * width, 3), dtype=np.float32)
+    data[: positions.shape[0]] = positions
+    tex = ctx.texture((width, rows), 3, data.tobytes(), dtype="f4")
+    tex.filter = (ctx.NEAREST, ctx.NEAREST)
+    return tex

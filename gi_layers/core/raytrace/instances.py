@@ -1,0 +1,178 @@
+"""Instanced meshes in the ray tracer: each stored and gridded once, in object space.
+
+Flattening copies a mesh per instance, so memory and build time grow with the instance
+count: a scattered field (vegetation, crowds) of thousands of instances of a detailed
+mesh does not fit. Here such a mesh keeps one grid in its own object space, and the
+world grid lists the instances whose boxes meet each of its top cells (``grid.py``). A
+ray that reaches an instance is moved into its object space by the inverse of the
+instance's camera-relative matrix (a product of float64 matrices, rounded once), walks
+that mesh's grid there, and keeps its distance t: the map is affine, so t means the same
+in both spaces. Memory is O(unique triangles + instances).
+
+An instanced mesh's grid depends on nothing but the mesh and the grid's density, so
+it is kept between builds (``MeshGridCache``): the next frame of an animation, or a
+bake after a render, reuses it while the mesh's arrays are unchanged, and the report
+says how many grids were built and how many reused.
+
+Flattening stays where it is cheaper: a mesh placed once, or whose instances add
+fewer than ``INSTANCING_MIN_TRIANGLES`` triangles in all, is traced as world-space
+triangles (no matrix per ray, and one grid over everything). ``instancing`` picks:
+``auto`` (that rule), ``on`` (every mesh placed more than once kept in object space)
+or ``off`` (everything flattened).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..scene import VISIBLE_ALL, SceneArrays
+from . import grid as grid_build
+from .triangles import DEFAULT_TERMINATOR_OFFSET, Triangles, determinants, flatten, instance_boxes, placed_instances
+
+INSTANCING_CHOICES = ("auto", "on", "off")
+# Below this many triangles over all of a mesh's instances, flattening it costs less
+# than walking a second grid per ray (measured: docs in the README's instancing table).
+INSTANCING_MIN_TRIANGLES = 1 << 18
+
+
+@dataclass(frozen=True)
+class Instances:
+    """The instanced meshes' object-space grids and the instances that place them."""
+
+    meshes: list[grid_build.Grid]  # one object-space grid per instanced mesh
+    scene_mesh: np.ndarray  # (M,) int32: the scene's mesh each grid is of
+    mesh: np.ndarray  # (K,) int32 into meshes
+    to_view: np.ndarray  # (K, 4, 4) float64 object space -> view space
+    scene_index: np.ndarray  # (K,) int32: the scene's instance
+    visibility: np.ndarray  # (K,) uint32 VISIBLE_* bits
+    terminator_offset: np.ndarray  # (K,) float32 the object's terminator cutoff
+    boxes: np.ndarray  # (K, 2, 3) float64 view-space bounding boxes
+    reused: int = 0  # mesh grids taken from MESH_GRIDS rather than built
+
+    @property
+    def count(self) -> int:
+        return int(self.mesh.size)
+
+    @property
+    def unique_triangles(self) -> int:
+        return int(sum(g.triangles.count for g in self.meshes))
+
+    @property
+    def mirrored(self) -> np.ndarray:
+        return np.linalg.det(self.to_view[:, :3, :3]) < 0
+
+    def statistics(self) -> dict:
+        placed = np.array([g.triangles.count for g in self.meshes], np.int64)[self.mesh] if self.count else []
+        return {"instanced_meshes": len(self.meshes), "mesh_grids_built": len(self.meshes) - self.reused,
+                "mesh_grids_reused": self.reused, "instances": self.count,
+                "instanced_triangles": self.unique_triangles, "triangles_placed": int(np.sum(placed))}
+
+    @classmethod
+    def none(cls) -> "Instances":
+        return cls([], np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros((0, 4, 4)), np.zeros(0, np.int32),
+                   np.zeros(0, np.uint32), np.zeros(0, np.float32), np.zeros((0, 2, 3)))
+
+
+def object_space_triangles(mesh) -> Triangles:
+    """A mesh's triangles as stored: object-space corners and raw corner normals (the
+    shader transforms and normalises them per hit, as ``flatten`` does per copy)."""
+    corners = mesh.triangles.reshape(-1)
+    vertices = np.take(mesh.vertex_positions, np.take(mesh.corner_vertices, corners), axis=0).reshape(-1, 3, 3)
+    normals = np.take(mesh.corner_normals, corners, axis=0).reshape(-1, 3, 3)
+    count = mesh.triangle_count
+    return Triangles(vertices.astype(np.float32), normals.astype(np.float32), np.zeros(count, np.float32),
+                     np.zeros(count, np.int32), None)
+
+
+class MeshGridCache:
+    """Object-space grids of the meshes the last build instanced, by mesh name, each
+    kept with the arrays and density it was built from: a later build reuses a grid only
+    when those are equal (compared in full: a cheap pass next to the build), and keeps
+    only the grids it used, so the cache never holds more than one scene's meshes."""
+
+    def __init__(self):
+        self._grids: dict[str, tuple] = {}
+
+    @staticmethod
+    def _arrays(mesh) -> tuple:
+        return (mesh.vertex_positions, mesh.corner_vertices, mesh.corner_normals, mesh.triangles)
+
+    def get(self, mesh, density: float, memory_limit_mb: float) -> tuple[grid_build.Grid, bool]:
+        """The mesh's grid and whether it was reused."""
+        kept = self._grids.get(mesh.name)
+        if kept is not None:
+            arrays, kept_density, grid = kept
+            if kept_density == density and all(a.shape == b.shape and np.array_equal(a, b)
+                                               for a, b in zip(arrays, self._arrays(mesh), strict=True)):
+                return grid, True
+        grid = grid_build.build(object_space_triangles(mesh), density, memory_limit_mb)
+        self._grids[mesh.name] = (self._arrays(mesh), density, grid)
+        return grid, False
+
+    def keep_only(self, names) -> None:
+        for name in set(self._grids) - set(names):
+            del self._grids[name]
+
+    def clear(self) -> None:
+        self._grids.clear()
+
+
+MESH_GRIDS = MeshGridCache()
+
+
+def instanced_meshes(scene: SceneArrays, box, instancing: str) -> dict[int, np.ndarray]:
+    """The meshes to keep in object space, each with the instances the tracer needs."""
+    if instancing not in INSTANCING_CHOICES:
+        raise ValueError(f"instancing must be one of {', '.join(INSTANCING_CHOICES)}, got {instancing!r}")
+    if instancing == "off":
+        return {}
+    dets = determinants(scene)
+    chosen = {}
+    for index, mesh in enumerate(scene.meshes):
+        placed = placed_instances(scene, index, dets, box)
+        if placed.size < 2:
+            continue
+        if instancing == "on" or placed.size * mesh.triangle_count >= INSTANCING_MIN_TRIANGLES:
+            chosen[index] = placed
+    return chosen
+
+
+def build_scene_grid(scene: SceneArrays, box=None, density: float = grid_build.DEFAULT_DENSITY,
+                     memory_limit_mb: float = grid_build.DEFAULT_MEMORY_MB,
+                     instancing: str = "auto") -> tuple[grid_build.Grid, Instances]:
+    """The world grid (flattened triangles and instance references) over what rays can
+    reach (``box``), and the instanced meshes' object-space grids."""
+    kept = instanced_meshes(scene, box, instancing)
+    flat = [i for i in range(len(scene.meshes)) if i not in kept]
+    triangles = flatten(scene, box, flat)
+    instances = Instances.none()
+    reused = 0
+    if kept:
+        mesh_grids, scene_mesh, parts = [], [], []
+        for slot, (index, placed) in enumerate(kept.items()):
+            grid, was_kept = MESH_GRIDS.get(scene.meshes[index], density, memory_limit_mb)
+            mesh_grids.append(grid)
+            reused += was_kept
+            scene_mesh.append(index)
+            parts.append((np.full(placed.size, slot, np.int32), placed))
+        mesh = np.concatenate([p[0] for p in parts])
+        placed = np.concatenate([p[1] for p in parts])
+        to_view = scene.instance_to_camera[placed]
+        boxes = np.concatenate([instance_boxes(scene.meshes[i], scene.instance_to_camera[p]) for i, p in kept.items()])
+        visibility = (np.full(placed.size, VISIBLE_ALL, np.uint32) if scene.instance_visibility is None
+                      else scene.instance_visibility[placed])
+        offsets = (np.full(placed.size, DEFAULT_TERMINATOR_OFFSET, np.float32)
+                   if scene.instance_terminator_offset is None else scene.instance_terminator_offset[placed])
+        instances = Instances(mesh_grids, np.array(scene_mesh, np.int32), mesh, to_view, placed.astype(np.int32),
+                              visibility.astype(np.uint32), offsets.astype(np.float32), boxes, reused)
+    MESH_GRIDS.keep_only(scene.meshes[i].name for i in kept)
+    world = grid_build.build(triangles, density, memory_limit_mb, box, instances.boxes)
+    total = world.statistics()["gpu_bytes"] + sum(g.statistics()["gpu_bytes"] for g in instances.meshes)
+    if total > memory_limit_mb * 2**20:
+        raise grid_build.GridMemoryError(
+            f"the ray-tracing grids for {triangles.count + instances.unique_triangles:,} triangles would need about "
+            f"{total / 2**20:,.0f} MB on the GPU, over the limit of {memory_limit_mb:g} MB: lower grid.density "
+            "or raise grid.memory_mb")
+    return world, instances

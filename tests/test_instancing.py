@@ -1,0 +1,198 @@
+"""Instanced meshes, traced in their object space, give the hits of their flattened
+copies: the same triangle and distance as the float64 brute force over the flattened
+scene, in both traversal modes bit for bit, for rotated, sheared, mirrored and
+far-placed instances; and memory counts each mesh once."""
+
+import numpy as np
+import pytest
+
+from gi_layers.core import gl
+from gi_layers.core.camera import Camera
+from gi_layers.core.gpu_layout import INSTANCE_REFERENCE, NO_INSTANCE, NO_TRIANGLE
+from gi_layers.core.raytrace.gpu import GridTextures, trace_rays
+from gi_layers.core.raytrace.instances import build_scene_grid
+from gi_layers.core.raytrace.triangles import flatten
+from gi_layers.core.render import render_layers
+from gi_layers.core.scene import VISIBLE_ALL, VISIBLE_CAMERA, VISIBLE_SHADOW, InstanceShading, SceneArrays, build_mesh
+from test_raytrace import assert_matches, brute_force, geodesic_sphere, unit
+
+CAMERA = Camera(resolution=(32, 32), lens_mm=50.0, sensor_width=36.0, clip_start=0.01, clip_end=1000.0,
+                camera_to_world=np.eye(4))
+
+
+def mesh_of(name, triangles, normals=None):
+    tris = np.asarray(triangles, np.float64).reshape(-1, 3)
+    count = tris.shape[0]
+    normals = tris if normals is None else normals
+    return build_mesh(name, tris, np.arange(count), normals, np.arange(count).reshape(-1, 3))
+
+
+def random_placements(rng, count, spread, mirrored_share=1 / 3):
+    """Instance matrices: random rotations, anisotropic scales and shears, a share of
+    them mirrored, spread over a box in front of the camera."""
+    out = np.zeros((count, 4, 4))
+    for k in range(count):
+        q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        scale = np.diag(rng.uniform(0.4, 1.6, 3) * (-1 if rng.uniform() < mirrored_share else 1) ** np.array([1, 0, 0]))
+        shear = np.eye(3) + np.triu(rng.normal(0, 0.2, (3, 3)), 1)
+        out[k, :3, :3] = q @ shear @ scale
+        out[k, :3, 3] = rng.uniform(-spread, spread, 3) + [0, 0, -3 * spread]
+        out[k, 3, 3] = 1
+    return out
+
+
+def field_scene(rng, offset=0.0):
+    """A sphere instanced 24 times and a triangle soup 8 times (both kept in object
+    space), and a floor placed once (flattened): every kind of hit in one scene."""
+    sphere = mesh_of("sphere", geodesic_sphere(0.5, 3, [0, 0, 0]))
+    soup = mesh_of("soup", rng.uniform(-0.4, 0.4, (1, 3)) + rng.normal(0, 0.2, (60, 3, 3)))
+    w, y = 40.0, -6.0
+    floor = mesh_of("floor", [[[-w, y, -w - 20], [w, y, w - 20], [w, y, -w - 20]],
+                              [[-w, y, -w - 20], [-w, y, w - 20], [w, y, w - 20]]], np.tile([0, 1, 0], (6, 1)))
+    matrices = np.concatenate([random_placements(rng, 24, 4.0), random_placements(rng, 8, 4.0), [np.eye(4)]])
+    matrices[:, :3, 3] += offset
+    return SceneArrays(CAMERA, [sphere, soup, floor], np.array([0] * 24 + [1] * 8 + [2]), matrices)
+
+
+def as_flattened_index(hits, world, instances, scene):
+    """The index of each hit's triangle in ``flatten(scene)``: what the brute force
+    numbers (the instance each triangle of it belongs to, and its place in its mesh)."""
+    full = flatten(scene)
+    first_of = {int(s): int(np.flatnonzero(full.instance == s)[0]) for s in np.unique(full.instance)}
+    out = np.full(hits.triangle.shape, NO_TRIANGLE, np.uint32)
+    mesh_base = np.cumsum([world.triangles.count] + [g.triangles.count for g in instances.meshes])
+    for ray in np.flatnonzero(hits.hit):
+        tri, inst = int(hits.triangle[ray]), int(hits.instance[ray])
+        if inst == NO_INSTANCE:
+            owner = int(world.triangles.instance[tri])
+            local = tri - int(np.flatnonzero(world.triangles.instance == owner)[0])
+        else:
+            owner = int(instances.scene_index[inst])
+            local = tri - int(mesh_base[instances.mesh[inst]])
+        out[ray] = first_of[owner] + local
+    return out
+
+
+def trace_modes(textures, o, d, tmin=0.0, tmax=np.inf, any_hit=False, visibility=VISIBLE_ALL):
+    single = trace_rays(textures, o, d, tmin, tmax, any_hit, mode="single", visibility=visibility)
+    staged = trace_rays(textures, o, d, tmin, tmax, any_hit, mode="staged", visibility=visibility)
+    for field in ("triangle", "t", "uv", "instance"):
+        np.testing.assert_array_equal(getattr(single, field), getattr(staged, field), err_msg=field)
+    return single
+
+
+@pytest.mark.parametrize("offset", [0.0, 30.0])
+def test_instanced_hits_are_the_flattened_hits(offset):
+    rng = np.random.default_rng(4)
+    scene = field_scene(rng, offset)
+    world, instances = build_scene_grid(scene, density=4.0, instancing="on")  # the floor, placed once, is flattened
+    assert instances.count == 32 and len(instances.meshes) == 2 and world.triangles.count == 2
+    assert instances.mirrored.any() and not instances.mirrored.all()
+    # Rays from the camera (the view-space origin) over the field, and from points
+    # among the instances in every direction (as AO and mirror rays start).
+    n = 1500
+    target = rng.uniform(-4, 4, (n, 3)) + [0, 0, -12] + offset
+    o_camera = rng.normal(0, 0.1, (n, 3))
+    o_near = rng.uniform(-4, 4, (n, 3)) + [0, 0, -12] + offset
+    o = np.concatenate([o_camera, o_near])
+    d = np.concatenate([unit(target - o_camera), unit(rng.normal(size=(n, 3)))])
+    o, d = o.astype(np.float32), d.astype(np.float32)
+    with gl.current():
+        textures = GridTextures.upload(world, instances=instances)
+        try:
+            hits = trace_modes(textures, o, d)
+            any_hits = trace_modes(textures, o, d, 0.0, 2.0, any_hit=True)
+        finally:
+            textures.release()
+    expected = brute_force(flatten(scene).vertices, o, d)
+    mapped = type(hits)(hits.t, as_flattened_index(hits, world, instances, scene), hits.uv, hits.instance)
+    assert_matches(mapped, expected, min_robust=0.8, label=f"instanced, offset {offset:g}")
+    instanced = (hits.instance != NO_INSTANCE) & hits.hit
+    assert instanced.mean() > 0.05 and (hits.hit & ~instanced).mean() > 0.05  # both kinds of hit are exercised
+    near = brute_force(flatten(scene).vertices, o, d, 0.0, 2.0)
+    robust = near[2]
+    np.testing.assert_array_equal(any_hits.hit[robust], near[1][robust] != NO_TRIANGLE)
+
+
+def test_memory_counts_each_mesh_once():
+    rng = np.random.default_rng(1)
+    sphere = mesh_of("sphere", geodesic_sphere(0.5, 4, [0, 0, 0]))  # 2,048 triangles
+    matrices = random_placements(rng, 400, 30.0, mirrored_share=0)
+    scene = SceneArrays(CAMERA, [sphere], np.zeros(400, np.int32), matrices)
+    world, instances = build_scene_grid(scene)  # 819,200 triangles flattened: instanced by the auto rule
+    assert instances.count == 400 and instances.unique_triangles == 2048 and world.triangles.count == 0
+    flat_world, _ = build_scene_grid(scene, instancing="off")
+    assert flat_world.triangles.count == 400 * 2048
+    assert world.statistics()["gpu_bytes"] + instances.meshes[0].statistics()["gpu_bytes"] \
+        < flat_world.statistics()["gpu_bytes"] / 50
+    # The top level gives the field about a cell per instance, so few instances share one.
+    lists = world.large_count[world.large_count > 0]
+    assert (world.references >= INSTANCE_REFERENCE).all() and lists.mean() < 8
+
+
+def test_instance_visibility_is_per_instance():
+    # Two instances of one mesh on one line of sight: the nearer seen by camera rays
+    # only, the farther by shadow rays only (as AO rays are). Each ray kind meets its own.
+    sphere = mesh_of("sphere", geodesic_sphere(0.5, 2, [0, 0, 0]))
+    matrices = np.array([np.eye(4), np.eye(4)])
+    matrices[0, :3, 3], matrices[1, :3, 3] = [0, 0, -3], [0, 0, -6]
+    scene = SceneArrays(CAMERA, [sphere], np.array([0, 0]), matrices,
+                        instance_visibility=np.array([VISIBLE_CAMERA, VISIBLE_SHADOW]))
+    world, instances = build_scene_grid(scene, instancing="on")
+    o, d = np.zeros((1, 3), np.float32), np.array([[0, 0, -1]], np.float32)
+    with gl.current():
+        textures = GridTextures.upload(world, instances=instances)
+        try:
+            camera_ray = trace_modes(textures, o, d, visibility=VISIBLE_CAMERA)
+            shadow_ray = trace_modes(textures, o, d, visibility=VISIBLE_SHADOW)
+        finally:
+            textures.release()
+    assert camera_ray.t[0] == pytest.approx(2.5, rel=1e-5) and camera_ray.instance[0] == 0
+    assert shadow_ray.t[0] == pytest.approx(5.5, rel=1e-5) and shadow_ray.instance[0] == 1
+
+
+def test_a_mesh_grid_is_reused_while_its_arrays_are_unchanged():
+    rng = np.random.default_rng(2)
+    sphere = mesh_of("sphere", geodesic_sphere(0.5, 2, [0, 0, 0]))
+    matrices = random_placements(rng, 5, 3.0)
+    first = build_scene_grid(SceneArrays(CAMERA, [sphere], np.zeros(5, np.int32), matrices), instancing="on")[1]
+    # The next frame: the camera moved (other matrices), the mesh arrays are new but equal.
+    moved = matrices.copy()
+    moved[:, :3, 3] += 0.5
+    again = mesh_of("sphere", geodesic_sphere(0.5, 2, [0, 0, 0]))
+    second = build_scene_grid(SceneArrays(CAMERA, [again], np.zeros(5, np.int32), moved), instancing="on")[1]
+    assert second.statistics()["mesh_grids_reused"] == 1 and second.meshes[0] is first.meshes[0]
+    # An edited vertex, or another density, is a new grid.
+    edited = mesh_of("sphere", geodesic_sphere(0.5, 2, [0, 0, 0]) * [1, 1, 1.001])
+    third = build_scene_grid(SceneArrays(CAMERA, [edited], np.zeros(5, np.int32), moved), instancing="on")[1]
+    assert third.statistics()["mesh_grids_built"] == 1 and third.meshes[0] is not first.meshes[0]
+    fourth = build_scene_grid(SceneArrays(CAMERA, [edited], np.zeros(5, np.int32), moved), density=2.0,
+                              instancing="on")[1]
+    assert fourth.statistics()["mesh_grids_reused"] == 0
+
+
+def test_layers_of_instanced_meshes_are_those_of_their_flattened_copies():
+    # The same render with the meshes kept in object space and flattened: AO, and mirror
+    # reflections that shade each hit by its own instance's colour, agree pixel for
+    # pixel but for the rare ray that float32 sends the other way at an edge. Mirrored
+    # instances are among them: a wrong winding would flip their normals and move
+    # every reflection off them.
+    rng = np.random.default_rng(5)
+    base = field_scene(rng)
+    count = base.instance_mesh.size
+    camera = Camera(resolution=(96, 72), lens_mm=35.0, sensor_width=36.0, clip_start=0.01, clip_end=1000.0,
+                    camera_to_world=np.eye(4))
+    scene = SceneArrays(camera, base.meshes, base.instance_mesh, base.instance_to_camera,
+                        instance_shading=InstanceShading(rng.uniform(0.1, 0.9, (count, 3)), np.zeros((count, 3)),
+                                                         np.zeros(count)),
+                        world_color=(0.6, 0.7, 0.8), ao_distance=1.0)
+    settings = {"ao_rt.samples": 8, "ao_rt.denoise": "off", "reflection_rt.samples": 4, "reflection_rt.denoise": "off"}
+    kept = render_layers(scene, ["ao_rt", "reflection_rt"], {**settings, "grid.instancing": "on"})
+    flat = render_layers(scene, ["ao_rt", "reflection_rt"], {**settings, "grid.instancing": "off"})
+    assert kept.report["scene"]["grid"]["instances"] == 32
+    assert flat.report["scene"]["grid"]["instances"] == 0
+    for name in ("ao_rt", "reflection_rt"):
+        differ = np.abs(kept.layers[name] - flat.layers[name]).max(axis=-1) > 1e-4
+        assert differ.mean() < 0.01, f"{name}: {differ.mean():.2%} of pixels differ"
+    covered = flat.layers["ao_rt"][..., 0] > 0
+    assert covered.mean() > 0.5 and flat.layers["reflection_rt"].std() > 0.05  # the scene shows something
