@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from .core import exr, gl
+from .core import gl, output_files
 from .core.errors import GILayersError
 from .core.params import PRESET_NAMES, describe_settings, validate
 
@@ -167,14 +167,14 @@ def cmd_bake(args) -> int:
         if args.target == "vertex":
             if len(group) > 1:
                 raise GILayersError("a vertex bake writes one .blend: bake one object, or put {object} in --out")
-            out = exr.check_output_path(out, (".blend",))
+            out = output_files.check_output_path(out, (".blend",))
         else:
             out = check_image_path(out, args.bits)
         report = args.report if args.report and not several else out.with_suffix(".json")
         if args.report and several:
             report = Path(str(args.report).replace("{object}", group[0]))
         outs.append(out)
-        reports.append(exr.check_output_path(report, (".json",)))
+        reports.append(output_files.check_output_path(report, (".json",)))
     args.resolution = None
     gl.probe()
     _load_scene(args)
@@ -187,18 +187,18 @@ def cmd_bake(args) -> int:
             result = bake.bake_vertices(group[0], args.samples, args.distance, domain=args.domain,
                                         attribute=args.attribute, seed=args.seed, denoise=args.denoise,
                                         denoise_iterations=args.denoise_iterations)
-            with exr.atomic_paths(out, report_path) as (blend_tmp, report_tmp):
+            with output_files.atomic_paths(out, report_path) as (blend_tmp, report_tmp):
                 blend_tmp.unlink()  # Blender keeps a file it saves over as FILE.blend1: save into a free name
                 bpy.ops.wm.save_as_mainfile(filepath=str(blend_tmp), copy=True, check_existing=False)
-                exr.write_json(report_tmp, {**result.report, "out": str(out)})
+                output_files.write_json(report_tmp, {**result.report, "out": str(out)})
         else:
             result, image = bake.bake_uv(group, (args.size, args.size), args.samples, args.distance,
                                          uv_map=args.uv_map, margin=args.margin, margin_type=args.margin_type,
                                          seed=args.seed, allow_overlap=args.allow_overlap, denoise=args.denoise,
                                          denoise_iterations=args.denoise_iterations)
-            with exr.atomic_paths(out, report_path) as (image_tmp, report_tmp):
+            with output_files.atomic_paths(out, report_path) as (image_tmp, report_tmp):
                 write_image(image_tmp, result.rgba(), args.bits)
-                exr.write_json(report_tmp, {**result.report, "out": str(out), "image": image.name})
+                output_files.write_json(report_tmp, {**result.report, "out": str(out), "image": image.name})
         for line in result.report.get("warnings", ()):
             print(f"gilayers: warning: {line} (listed in {report_path})", file=sys.stderr)
         print(f"wrote {out} (AO of {', '.join(group)}) in {result.report['total_seconds']:.2f} s")
@@ -239,11 +239,11 @@ def _load_scene(args):
 
 
 def _output_paths(args, with_preview: bool):
-    out = exr.check_output_path(args.out)
-    report = exr.check_output_path(args.report or out.with_suffix(".json"), (".json",))
+    out = output_files.check_output_path(args.out)
+    report = output_files.check_output_path(args.report or out.with_suffix(".json"), (".json",))
     preview = None
     if with_preview:
-        preview = exr.check_output_path(args.preview or out.with_suffix(".png"), (".png",))
+        preview = output_files.check_output_path(args.preview or out.with_suffix(".png"), (".png",))
     return out, report, preview
 
 
@@ -258,7 +258,7 @@ def cmd_render(args) -> int:
         settings["preset"] = args.preset
     validate(settings, GRAPH.passes)  # so do unknown settings and bad values
     out, report_path, preview = _output_paths(args, not args.no_preview)
-    inputs = {"color": exr.read_image(args.color)} if args.color else {}
+    inputs = {"color": output_files.read_image(args.color)} if args.color else {}
     gl.probe()
     scene, view_layer = _load_scene(args)
 
@@ -268,16 +268,16 @@ def cmd_render(args) -> int:
     arrays = extract(scene, view_layer)
     extraction = time.perf_counter() - t0
     result = render_layers(arrays, args.layers, settings, inputs)
-    channels = exr.layer_channels(result.layers, result.specs, arrays.view_layer)
+    channels = output_files.layer_channels(result.layers, result.specs, arrays.view_layer)
     report = {**result.report, "extraction_seconds": extraction, "frame": scene.frame_current, "exr": str(out)}
     if "color" in report.get("inputs", {}):
         report["inputs"]["color"]["file"] = str(args.color)
     paths = [out, *([preview] if preview else []), report_path]  # the report last: it commits the set
-    with exr.atomic_paths(*paths) as temporaries:
-        exr.write_multilayer(temporaries[0], channels, {"scene": scene.name, "frame": scene.frame_current})
+    with output_files.atomic_paths(*paths) as temporaries:
+        output_files.write_multilayer(temporaries[0], channels, {"scene": scene.name, "frame": scene.frame_current})
         if preview:
             write_png(temporaries[1], contact_sheet(result.layers))
-        exr.write_json(temporaries[-1], report)
+        output_files.write_json(temporaries[-1], report)
     print(f"wrote {out} ({', '.join(result.layers)}) in {report['total_seconds'] + extraction:.3f} s")
     return 0
 
@@ -288,15 +288,16 @@ def cmd_reference(args) -> int:
     out, report_path, _ = _output_paths(args, False)
     scene, view_layer = _load_scene(args)
     layers, report = render_reference(scene, view_layer, args.samples, args.ao_distance)
-    channels = exr.layer_channels(layers, REFERENCE_SPECS, view_layer.name)
+    channels = output_files.layer_channels(layers, REFERENCE_SPECS, view_layer.name)
     report["layers"] = {
         spec.name: {"channels": [f"{view_layer.name}.{spec.exr_pass}.{c}" for c in spec.channels]}
         for spec in REFERENCE_SPECS
     }
     report["frame"] = scene.frame_current
-    with exr.atomic_paths(out, report_path) as (exr_tmp, report_tmp):
-        exr.write_multilayer(exr_tmp, channels, {"scene": scene.name, "engine": "CYCLES", "samples": args.samples})
-        exr.write_json(report_tmp, report)
+    with output_files.atomic_paths(out, report_path) as (exr_tmp, report_tmp):
+        output_files.write_multilayer(exr_tmp, channels,
+                                      {"scene": scene.name, "engine": "CYCLES", "samples": args.samples})
+        output_files.write_json(report_tmp, report)
     print(f"wrote {out} (Cycles, {args.samples} samples) in {report['render_seconds']:.2f} s")
     return 0
 

@@ -49,7 +49,7 @@ import numpy as np
 
 from gi_layers.blender import oidn, reference, scenes
 from gi_layers.blender.extract import extract
-from gi_layers.core import exr, gl
+from gi_layers.core import gl, output_files
 from gi_layers.core.errors import GILayersError
 from gi_layers.core.params import PRESET_NAMES
 from gi_layers.core.passes import GRAPH
@@ -155,7 +155,8 @@ def sources(names: list[str], blends: list[Path]) -> list[Source]:
 # The files (relative to the repository; a folder: every file in it) each cache key
 # digests: see ``cycles_key`` and ``rows_key`` for why these.
 SCENE_FILES = ("gi_layers/blender/scenes.py",)  # the scene builders
-REFERENCE_FILES = ("gi_layers/blender/reference.py", "gi_layers/core/exr.py")  # Cycles' settings, the stored format
+# Cycles' settings, the stored format.
+REFERENCE_FILES = ("gi_layers/blender/reference.py", "gi_layers/core/output_files.py")
 REFERENCE_CODE = ("gilayers_dev/bench.py", ("Source", "cached_reference", "cached_peer"))  # renders, stores them
 # Our images (the core, shaders, extraction) and how their errors are measured.
 PIPELINE_FILES = ("gi_layers/core", "gi_layers/shaders", "gi_layers/blender/extract.py", "gilayers_dev/bench.py",
@@ -260,7 +261,7 @@ def cached_reference(source: Source, scene, samples: int) -> tuple[dict, dict]:
     path = REFERENCE_DIR / f"{source.name}_{w}x{h}_2x{samples}spp_{cycles_key(source)}.exr"
     meta = path.with_suffix(".json")
     if path.exists() and meta.exists():
-        channels = exr.read_channels(path)
+        channels = output_files.read_channels(path)
         layers = {"depth": channels["ViewLayer.Depth.Z"], "ao": channels["ViewLayer.AO.V"],
                   "noise": channels["ViewLayer.AONoise.V"]}
         # The noise measure is ours, not Cycles': computed again from the images, so a
@@ -275,10 +276,10 @@ def cached_reference(source: Source, scene, samples: int) -> tuple[dict, dict]:
             "noise_mae": split_noise_mae(a, b, depth)}
     layers = {"depth": depth, "ao": (a + b) / 2, "noise": (a - b) / 2}
     REFERENCE_DIR.mkdir(parents=True, exist_ok=True)
-    with exr.atomic_paths(path, meta) as (tmp_exr, tmp_json):
-        exr.write_multilayer(tmp_exr, {"ViewLayer.Depth.Z": layers["depth"], "ViewLayer.AO.V": layers["ao"],
-                                       "ViewLayer.AONoise.V": layers["noise"]})
-        exr.write_json(tmp_json, info)
+    with output_files.atomic_paths(path, meta) as (tmp_exr, tmp_json):
+        output_files.write_multilayer(tmp_exr, {"ViewLayer.Depth.Z": layers["depth"], "ViewLayer.AO.V": layers["ao"],
+                                                "ViewLayer.AONoise.V": layers["noise"]})
+        output_files.write_json(tmp_json, info)
     return layers, info
 
 
@@ -291,15 +292,15 @@ def cached_peer(source: Source, scene, samples: int) -> tuple[np.ndarray, np.nda
     meta = path.with_suffix(".json")
     normal_channels = [f"ViewLayer.Normal.{c}" for c in "XYZ"]
     if path.exists() and meta.exists():
-        channels = exr.read_channels(path)
+        channels = output_files.read_channels(path)
         return (channels["ViewLayer.AO.V"], np.stack([channels[c] for c in normal_channels], axis=-1),
                 json.loads(meta.read_text())["render_seconds"])
     layers, report = reference.render_reference(scene, scene.view_layers[0], samples, seed=100 + samples)
     folder.mkdir(parents=True, exist_ok=True)
-    with exr.atomic_paths(path, meta) as (tmp_exr, tmp_json):
-        exr.write_multilayer(tmp_exr, {"ViewLayer.AO.V": layers["ao"][..., 0],
-                                       **{c: layers["normal"][..., i] for i, c in enumerate(normal_channels)}})
-        exr.write_json(tmp_json, {"render_seconds": report["render_seconds"], "seed": report["seed"]})
+    with output_files.atomic_paths(path, meta) as (tmp_exr, tmp_json):
+        output_files.write_multilayer(tmp_exr, {"ViewLayer.AO.V": layers["ao"][..., 0],
+                                                **{c: layers["normal"][..., i] for i, c in enumerate(normal_channels)}})
+        output_files.write_json(tmp_json, {"render_seconds": report["render_seconds"], "seed": report["seed"]})
     return layers["ao"][..., 0], layers["normal"], report["render_seconds"]
 
 
@@ -382,15 +383,15 @@ def bench_source(source: Source, args, methods: list[str], progress: Progress, r
             needs_image = label == shown
             if cache.exists() and not args.fresh and (not needs_image or image.exists()):
                 row = json.loads(cache.read_text())
-                ao = exr.read_channels(image)["ViewLayer.AO.V"] if needs_image else None
+                ao = output_files.read_channels(image)["ViewLayer.AO.V"] if needs_image else None
             else:
                 ao, timing = time_layer(arrays, layer, settings, args.repeat)
                 row = {"scene": source.name, "method": layer, "point": label, "settings": settings, **timing,
                        **ao_errors(ao, ref["ao"], ref["depth"], ref["noise"])}
-                with exr.atomic_paths(cache, *([image] if needs_image else [])) as tmp:
-                    exr.write_json(tmp[0], row)
+                with output_files.atomic_paths(cache, *([image] if needs_image else [])) as tmp:
+                    output_files.write_json(tmp[0], row)
                     if needs_image:
-                        exr.write_multilayer(tmp[1], {"ViewLayer.AO.V": ao})
+                        output_files.write_multilayer(tmp[1], {"ViewLayer.AO.V": ao})
             rows.append(row)
             if needs_image:
                 tiles += [(f"{layer} {label}", np.repeat(ao[..., None], 3, -1)),
@@ -564,9 +565,9 @@ def main(args) -> int:
     report = {"command": command.strip(), "date": time.strftime("%Y-%m-%d"), "machine": machine(), "resolution": [w, h],
               "code": code, "rows": rows, "scenes": infos, "scaling": scaling,
               "seconds": time.perf_counter() - progress.started}
-    with exr.atomic_paths(out_dir / "bench.json", out_dir / "bench.md", out_dir / "error_time.png",
-                          out_dir / "contact_sheet.png") as (tmp_json, tmp_md, tmp_plot, tmp_sheet):
-        exr.write_json(tmp_json, report)
+    with output_files.atomic_paths(out_dir / "bench.json", out_dir / "bench.md", out_dir / "error_time.png",
+                                   out_dir / "contact_sheet.png") as (tmp_json, tmp_md, tmp_plot, tmp_sheet):
+        output_files.write_json(tmp_json, report)
         Path(tmp_md).write_text(markdown(report) + "\n")
         write_png(tmp_plot, plot(report))
         write_png(tmp_sheet, labelled_grid(sheet, tile_width=min(320, w), title=(

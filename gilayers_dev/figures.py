@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from gi_layers.core.exr import _openimageio
+from gi_layers.core.output_files import openimageio
 
 # Distinguishable on white, one per method, in the order methods are met.
 PALETTE = ((0.12, 0.47, 0.71), (1.00, 0.50, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
@@ -98,7 +98,7 @@ class Canvas:
 
     def text(self, x, y, text: str, size: int = 14, color=(0.0, 0.0, 0.0), align: str = "left") -> None:
         """Text with its baseline at ``y``; ``align`` left, center or right of ``x``."""
-        oiio = _openimageio()
+        oiio = openimageio()
         box = oiio.ImageBufAlgo.text_size(text, size, "")
         width = box.xend - box.xbegin
         if align == "center":

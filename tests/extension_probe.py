@@ -142,12 +142,12 @@ def use(module, out_dir: Path) -> dict:
     scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 64, 48, 100
     extract = importlib.import_module(f"{MODULE}.blender.extract")
     render = importlib.import_module(f"{MODULE}.core.render")
-    exr = importlib.import_module(f"{MODULE}.core.exr")
+    output_files = importlib.import_module(f"{MODULE}.core.output_files")
     result = render.render_layers(extract.extract(scene), ["depth"])
     depth = result.layers["depth"][..., 0]
     path = out_dir / "depth.exr"
-    exr.write_multilayer(path, {"ViewLayer.Depth.Z": depth})
-    back = exr.read_channels(path)["ViewLayer.Depth.Z"]
+    output_files.write_multilayer(path, {"ViewLayer.Depth.Z": depth})
+    back = output_files.read_channels(path)["ViewLayer.Depth.Z"]
     gl = importlib.import_module(f"{MODULE}.core.gl")
     return {"shape": list(depth.shape), "covered": int((depth < 1e9).sum()), "exr_round_trip": bool((back == depth).all()),
             "gl_context_made": gl._context is not None}

@@ -417,7 +417,7 @@ def test_cli_bakes_images_and_vertices(tmp_path):
     import bpy
 
     from gilayers_dev import bake_scenes
-    from gi_layers.core import exr
+    from gi_layers.core import output_files
 
     bake_scenes.occluders()
     blend = tmp_path / "occluders.blend"
@@ -430,7 +430,7 @@ def test_cli_bakes_images_and_vertices(tmp_path):
         png = tmp_path / f"{name}.png"
         report = json.loads((tmp_path / f"{name}.json").read_text())
         assert report["objects"] == [name] and report["samples"] == 4
-        oiio = exr._openimageio()
+        oiio = output_files.openimageio()
         spec = oiio.ImageInput.open(str(png)).spec()
         assert (spec.width, spec.height, spec.nchannels, str(spec.format)) == (32, 32, 4, "uint16")
     run = gilayers("bake", "--blend", blend, "--object", "Cube", "--target", "vertex", "--samples", 8,

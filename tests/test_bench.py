@@ -13,7 +13,7 @@ import sys
 
 import numpy as np
 
-from gi_layers.core import exr
+from gi_layers.core import output_files
 from gilayers_dev.figures import error_time_plot, labelled_grid, pareto_front
 from gi_layers.core.params import PRESET_NAMES
 from gi_layers.core.passes import GRAPH
@@ -92,7 +92,7 @@ def test_bench_measures_every_ao_method_and_peer_and_rerenders_its_tables(tmp_pa
     tables = subprocess.run([sys.executable, ENTRY, "bench", "--tables-from", out / "bench.json"],
                             capture_output=True, text=True, timeout=300)
     assert tables.returncode == 0 and tables.stdout.strip() == (out / "bench.md").read_text().strip()
-    assert exr._openimageio().ImageInput.open(str(out / "error_time.png")) is not None
+    assert output_files.openimageio().ImageInput.open(str(out / "error_time.png")) is not None
 
 
 # -- cache keys ------------------------------------------------------------------------------

@@ -10,7 +10,7 @@ import pytest
 import gi_layers
 import render_mode_scene
 from gi_layers.blender import api, extract, oidn, properties, reference, render_integration, scenes, ui
-from gi_layers.core import exr
+from gi_layers.core import output_files
 from gi_layers.core.errors import GILayersError
 from gi_layers.core.params import validate
 from gi_layers.core.passes import GRAPH
@@ -153,7 +153,7 @@ def test_api_renders_a_frame_range_into_exrs_with_reports(registered, tmp_path):
         path = tmp_path / "out" / f"Scene_ViewLayer_{frame:04d}.exr"
         report = json.loads(path.with_suffix(".json").read_text())
         assert report["frame"] == frame and report["evaluation"] == "render"
-        channels = exr.read_channels(path)
+        channels = output_files.read_channels(path)
         assert sorted(channels) == ["ViewLayer.AO_GTAO.V", "ViewLayer.Depth.Z"]
         depths.append(channels["ViewLayer.Depth.Z"])
     assert not np.array_equal(depths[0], depths[2])  # the camera moved: each frame evaluated
@@ -176,7 +176,7 @@ def test_render_operator_from_a_script(registered, tmp_path):
 def _written(directory, frame=None):
     """The one EXR a File Output node wrote (of ``frame``, in an animation)."""
     (path,) = [p for p in directory.rglob("*.exr") if frame is None or p.stem.endswith(f"{frame:04d}")]
-    return exr.read_channels(path)
+    return output_files.read_channels(path)
 
 
 def test_every_rendered_frame_feeds_its_layers_to_the_compositor_node(registered, tmp_path):
@@ -196,7 +196,7 @@ def test_every_rendered_frame_feeds_its_layers_to_the_compositor_node(registered
     bpy.ops.render.render(animation=True)
     first = None
     for frame in (1, 2, 3):
-        layers = exr.read_channels(tmp_path / "gi" / f"Scene_ViewLayer_{frame:04d}.exr")
+        layers = output_files.read_channels(tmp_path / "gi" / f"Scene_ViewLayer_{frame:04d}.exr")
         report = json.loads((tmp_path / "gi" / f"Scene_ViewLayer_{frame:04d}.json").read_text())
         assert report["evaluation"] == "render" and report["frame"] == frame
         composited = _written(tmp_path / "comp", frame)
@@ -223,9 +223,9 @@ def test_multiply_ao_composites_image_times_ao(registered, tmp_path):
     scene.render.filepath = str(tmp_path / "render" / "still")
     scene.frame_set(2)
     bpy.ops.render.render(write_still=True)
-    composited = exr.read_channels(tmp_path / "render" / "still.exr")
+    composited = output_files.read_channels(tmp_path / "render" / "still.exr")
     rendered = _written(tmp_path / "image")
-    ao = exr.read_channels(tmp_path / "gi" / "Scene_ViewLayer_0002.exr")["ViewLayer.AO_GTAO.V"]
+    ao = output_files.read_channels(tmp_path / "gi" / "Scene_ViewLayer_0002.exr")["ViewLayer.AO_GTAO.V"]
     alpha = rendered["A"]
     assert (alpha == 1).mean() > 0.3 and ao[alpha == 1].min() < 0.9  # the box occludes the floor
     for c in "RGB":  # mix(image, image * AO, alpha)
@@ -241,9 +241,9 @@ def _render_depths(scene, tmp_path):
     reference.configure_cycles(scene, view_layer, samples=1, ao_distance=None)
     scene.render.filepath = str(tmp_path / "cycles.exr")
     bpy.ops.render.render(write_still=True)
-    theirs = exr.read_channels(tmp_path / "cycles.exr")[f"{view_layer.name}.Depth.Z"][..., None]
+    theirs = output_files.read_channels(tmp_path / "cycles.exr")[f"{view_layer.name}.Depth.Z"][..., None]
     path = tmp_path / "gi" / f"Scene_ViewLayer_{scene.frame_current:04d}.exr"
-    ours = exr.read_channels(path)[f"{view_layer.name}.Depth.Z"][..., None]
+    ours = output_files.read_channels(path)[f"{view_layer.name}.Depth.Z"][..., None]
     return ours, theirs
 
 
@@ -327,7 +327,7 @@ def test_an_animation_render_denoises_its_layers_with_open_image_denoise(registe
     for frame in (1, 2):
         report = json.loads((tmp_path / "gi" / f"Scene_ViewLayer_{frame:04d}.json").read_text())
         assert report["scene"]["denoise"]["ao_rt"]["mode"] == "quality", report.get("error")
-        ao = exr.read_channels(tmp_path / "gi" / f"Scene_ViewLayer_{frame:04d}.exr")["ViewLayer.AO_RT.V"]
+        ao = output_files.read_channels(tmp_path / "gi" / f"Scene_ViewLayer_{frame:04d}.exr")["ViewLayer.AO_RT.V"]
         covered = ao > 0
         assert covered.any() and np.isfinite(ao).all()
         # 2 raw rays per pixel give 0, 0.5 or 1 (and cosine-free weights of the same); OIDN's

@@ -14,7 +14,7 @@ import pytest
 
 from gi_layers import cli
 from gi_layers.blender import scenes
-from gi_layers.core import exr, gl
+from gi_layers.core import gl, output_files
 from gi_layers.core.errors import GLContextError
 from gi_layers.core.passes import GRAPH
 
@@ -32,7 +32,7 @@ def test_render_writes_exr_report_and_preview(tmp_path):
     assert run.returncode == 0, run.stderr
     assert sorted(os.listdir(tmp_path)) == ["demo.exr", "demo.json", "demo.png"]
     report = json.loads((tmp_path / "demo.json").read_text())
-    channels = exr.read_channels(out)
+    channels = output_files.read_channels(out)
     assert sorted(channels) == sorted(report["layers"]["depth"]["channels"] + report["layers"]["normal"]["channels"])
     assert [p["name"] for p in report["passes"]] == ["gbuffer", "depth", "normal"]
     ran = {p["name"] for p in report["passes"]}
@@ -48,7 +48,7 @@ def test_only_requested_layers_are_made_and_the_rest_reported_skipped(tmp_path):
     assert run.returncode == 0, run.stderr
     report = json.loads((tmp_path / "r.json").read_text())
     assert {"name": "normal", "why": "no requested layer depends on it"} in report["skipped"]
-    assert list(exr.read_channels(out)) == ["ViewLayer.Depth.Z"]
+    assert list(output_files.read_channels(out)) == ["ViewLayer.Depth.Z"]
     assert report["resolution"] == [33, 17]
 
 
@@ -126,7 +126,7 @@ def test_the_frame_option_renders_that_frame(tmp_path):
     for frame in (1, 10):
         out = tmp_path / f"f{frame}.exr"
         assert gilayers("render", "--blend", path, "--frame", frame, "--layers", "depth", "--out", out).returncode == 0
-        depths.append(exr.read_channels(out)["ViewLayer.Depth.Z"])
+        depths.append(output_files.read_channels(out)["ViewLayer.Depth.Z"])
     centre = [d[15, 20] for d in depths]
     assert math.isclose(centre[0], 4.0, rel_tol=1e-5) and math.isclose(centre[1], 7.0, rel_tol=1e-5)
 
@@ -135,14 +135,14 @@ def test_without_a_scene_option_the_open_file_is_used_as_inside_blender(tmp_path
     # `blender -b scene.blend -P scripts/gilayers.py -- render --out ...` renders the open file.
     scenes.negative_scale()
     assert cli.main(["render", "--out", str(tmp_path / "open.exr"), "--layers", "normal", "--no-preview"]) == 0
-    assert exr.read_channels(tmp_path / "open.exr")["ViewLayer.Normal.X"].shape == (100, 150)
+    assert output_files.read_channels(tmp_path / "open.exr")["ViewLayer.Normal.X"].shape == (100, 150)
 
 
 def test_reference_writes_cycles_passes_under_gi_layers_names(tmp_path):
     out = tmp_path / "ref.exr"
     run = gilayers("reference", "--demo", "persp", "--samples", "2", "--out", out, "--resolution", "40x26")
     assert run.returncode == 0, run.stderr
-    channels = exr.read_channels(out)
+    channels = output_files.read_channels(out)
     # OpenEXR keeps a file's channel list sorted by name, whatever order it was written in.
     assert sorted(channels) == ["ViewLayer.AO.V", "ViewLayer.Depth.Z", "ViewLayer.Normal.X", "ViewLayer.Normal.Y", "ViewLayer.Normal.Z"]
     ao = channels["ViewLayer.AO.V"]

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from gi_layers.core import denoise, gl
+from gi_layers.core.gl_objects import GLObjects
 
 SIGMA_PLANE, SIGMA_NORMAL = 1.0, 128.0  # edge_stops.glsl
 KERNEL = (3 / 8, 1 / 4, 1 / 16)  # the B3 spline, atrous.frag
@@ -29,12 +30,8 @@ FOOTPRINT = denoise.Footprint(0.01)  # a plane's footprint when a test names non
 
 
 def run_fast(image, position, normal, footprint=FOOTPRINT, iterations=4, stops=denoise.LUMINANCE_STOPS):
-    with gl.current():
-        guides, release = denoise.upload_guides(position, normal)
-        try:
-            return denoise.atrous(image, guides, footprint, iterations, stops)
-        finally:
-            release()
+    with gl.current(), GLObjects() as scratch:
+        return denoise.atrous(image, denoise.upload_guides(scratch, position, normal), footprint, iterations, stops)
 
 
 def luminance(c):

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from gi_layers.core import exr
+from gi_layers.core import output_files
 from gi_layers.core.camera import Camera
 from gi_layers.core.errors import GILayersError
 from gi_layers.core.passes import GRAPH
@@ -209,11 +209,11 @@ def test_the_colour_image_must_match_the_cropped_output_size():
 def test_read_image_decodes_png_srgb_and_premultiplies(tmp_path):
     png = tmp_path / "c.png"
     write_png(png, np.full((5, 7, 3), 0.5))
-    image = exr.read_image(png)
+    image = output_files.read_image(png)
     assert image.shape == (5, 7, 3) and image.dtype == np.float32
     np.testing.assert_allclose(image, ((128 / 255 + 0.055) / 1.055) ** 2.4, rtol=1e-5)
     with pytest.raises(GILayersError, match="does not exist"):
-        exr.read_image(tmp_path / "missing.png")
+        output_files.read_image(tmp_path / "missing.png")
 
 
 def test_read_image_takes_the_rgba_of_an_exr(tmp_path):
@@ -221,8 +221,8 @@ def test_read_image_takes_the_rgba_of_an_exr(tmp_path):
     rgba = _colour(6, 8, 4)
     channels = {f"ViewLayer.Combined.{c}": rgba[..., i] for i, c in enumerate("RGBA")}
     channels["ViewLayer.Depth.Z"] = np.ones((6, 8), np.float32)
-    exr.write_multilayer(path, channels)
-    np.testing.assert_array_equal(exr.read_image(path), rgba)
+    output_files.write_multilayer(path, channels)
+    np.testing.assert_array_equal(output_files.read_image(path), rgba)
 
 
 def gilayers(*args):
@@ -232,14 +232,14 @@ def gilayers(*args):
 def test_cli_color_end_to_end(tmp_path):
     colour = _colour(78, 120, 4)
     colour_path = tmp_path / "beauty.exr"
-    exr.write_multilayer(colour_path, {c: colour[..., i] for i, c in enumerate("RGBA")})
+    output_files.write_multilayer(colour_path, {c: colour[..., i] for i, c in enumerate("RGBA")})
     out = tmp_path / "out" / "dd.exr"
     out.parent.mkdir()
     run = gilayers("render", "--demo", "persp", "--layers", "depth_darkening,color_darkened", "--color", colour_path,
                    "--out", out)
     assert run.returncode == 0, run.stderr
     assert sorted(os.listdir(out.parent)) == ["dd.exr", "dd.json", "dd.png"]
-    channels = exr.read_channels(out)
+    channels = output_files.read_channels(out)
     assert sorted(channels) == sorted(["ViewLayer.DEPTH_DARKENING.V"] + [f"ViewLayer.ColorDarkened.{c}" for c in "RGBA"])
     dd = channels["ViewLayer.DEPTH_DARKENING.V"]
     result = np.stack([channels[f"ViewLayer.ColorDarkened.{c}"] for c in "RGBA"], axis=-1)

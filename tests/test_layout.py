@@ -58,4 +58,4 @@ def test_the_product_never_imports_the_development_tools():
                  for p in (ROOT / "gi_layers").rglob("*.py") if "__pycache__" not in p.parts}
     assert not {k: v for k, v in offenders.items() if v}
     # The dev package is found by absolute name from the repository: it imports the product as `gi_layers`.
-    assert "gi_layers.core.exr" in _imported(ROOT / "gilayers_dev" / "figures.py")
+    assert "gi_layers.core.output_files" in _imported(ROOT / "gilayers_dev" / "figures.py")

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gi_layers.blender import oidn, scenes
-from gi_layers.core import exr
+from gi_layers.core import output_files
 from gi_layers.core.errors import GILayersError
 
 H, W = 96, 128
@@ -70,7 +70,7 @@ def test_nothing_is_left_behind_even_when_it_fails(monkeypatch):
 
     def fail(path):
         raise RuntimeError("read failed")
-    monkeypatch.setattr(oidn.exr, "read_channels", fail)
+    monkeypatch.setattr(oidn.output_files, "read_channels", fail)
     with pytest.raises(RuntimeError, match="read failed"):
         oidn.denoise(np.full((H, W, 3), 0.5, np.float32))
     assert _datablocks() == before
@@ -120,4 +120,4 @@ def test_works_inside_a_render(tmp_path):
     oidn.remove_leftovers()
     assert _datablocks() == dict(before, images=["Render Result"])  # the render's own
     for name in ("frame_0001.png", "frame_0002.png", "frame_.png"):
-        assert exr.read_image(tmp_path / name).shape[:2] == (30, 40)
+        assert output_files.read_image(tmp_path / name).shape[:2] == (30, 40)

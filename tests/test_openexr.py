@@ -2,7 +2,7 @@
 
 OpenImageIO is the reference on both sides: files the fallback writes are read back
 through OIIO bit for bit, and files OIIO writes (single- and multi-part, as Blender
-writes them) are read by the fallback bit for bit. Through ``exr`` with OIIO made
+writes them) are read by the fallback bit for bit. Through ``output_files`` with OIIO made
 unavailable, a GI Layers EXR loads in Blender as a multilayer image whose passes the
 compositor passes on unchanged.
 """
@@ -14,7 +14,7 @@ import OpenImageIO as oiio
 import pytest
 
 from gi_layers.blender import scenes
-from gi_layers.core import exr, openexr, preview
+from gi_layers.core import openexr, output_files, preview
 from gi_layers.core.errors import GILayersError
 from blender_compositor import composite_image_socket
 
@@ -135,22 +135,22 @@ def test_what_the_fallback_cannot_read_is_refused_by_name(tmp_path):
 
 @pytest.fixture
 def no_openimageio(monkeypatch):
-    """exr as it runs in a Blender without OpenImageIO."""
+    """output_files as it runs in a Blender without OpenImageIO."""
     def missing():
         raise GILayersError("OpenImageIO is not importable")
-    monkeypatch.setattr(exr, "_openimageio", missing)
+    monkeypatch.setattr(output_files, "openimageio", missing)
 
 
-def test_without_openimageio_exr_writes_a_multilayer_image_blender_reads(tmp_path, no_openimageio):
+def test_without_openimageio_the_output_files_are_multilayer_exrs_blender_reads(tmp_path, no_openimageio):
     h, w = 24, 32
     depth = np.linspace(0.5, 40, h * w, dtype=np.float32).reshape(h, w)
     normal = np.stack([*np.meshgrid(np.linspace(-1, 1, w), np.linspace(1, -1, h)), np.full((h, w), 0.25)], -1)
     channels = {"ViewLayer.Depth.Z": depth, **{f"ViewLayer.Normal.{c}": normal[..., i].astype(np.float32)
                                                for i, c in enumerate("XYZ")}}
     path = tmp_path / "layers.exr"
-    with exr.atomic_path(path) as tmp:
-        exr.write_multilayer(tmp, channels, {"scene": "Scene"})
-    assert all(_same(exr.read_channels(path)[n], c) for n, c in channels.items())
+    with output_files.atomic_path(path) as tmp:
+        output_files.write_multilayer(tmp, channels, {"scene": "Scene"})
+    assert all(_same(output_files.read_channels(path)[n], c) for n, c in channels.items())
     reference, attributes = _oiio_read(path)
     assert all(_same(reference[n], c) for n, c in channels.items()) and attributes["gilayers:scene"] == "Scene"
 
@@ -168,8 +168,8 @@ def test_without_openimageio_exr_writes_a_multilayer_image_blender_reads(tmp_pat
 def test_without_openimageio_images_and_previews_still_work(tmp_path, no_openimageio):
     rgba = np.random.default_rng(3).random((5, 6, 4), dtype=np.float32)
     path = tmp_path / "colour.exr"
-    exr.write_multilayer(path, {c: rgba[..., i] for i, c in enumerate("RGBA")})
-    assert _same(exr.read_image(path), rgba)
+    output_files.write_multilayer(path, {c: rgba[..., i] for i, c in enumerate("RGBA")})
+    assert _same(output_files.read_image(path), rgba)
     png = tmp_path / "preview.png"
     rgb = np.random.default_rng(4).random((7, 9, 3))
     preview.write_png(png, rgb)
@@ -178,4 +178,4 @@ def test_without_openimageio_images_and_previews_still_work(tmp_path, no_openima
     inp.close()
     np.testing.assert_array_equal(pixels, (np.clip(rgb, 0, 1) * 255 + 0.5).astype(np.uint8))
     with pytest.raises(GILayersError, match="only EXR images can be read"):
-        exr.read_image(png)
+        output_files.read_image(png)

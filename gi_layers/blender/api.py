@@ -27,7 +27,7 @@ from typing import Callable, Iterable
 
 import bpy
 
-from ..core import exr
+from ..core import output_files
 from ..core.errors import GILayersError
 from ..core.params import validate
 from ..core.render import render_layers
@@ -84,11 +84,12 @@ def write_frame(arrays, names, settings, path: Path, scene, view_layer, frame: i
     report = {**result.report, "extraction_seconds": extraction_seconds, "frame": frame,
               "scene_name": scene.name, "view_layer": view_layer.name, "evaluation": "render",
               "exr": str(path)}
-    channels = exr.layer_channels(result.layers, result.specs, arrays.view_layer)
-    exr.check_output_path(path)
-    with exr.atomic_paths(path, path.with_suffix(".json")) as (exr_tmp, json_tmp):
-        exr.write_multilayer(exr_tmp, channels, {"scene": scene.name, "view_layer": view_layer.name, "frame": frame})
-        exr.write_json(json_tmp, report)
+    channels = output_files.layer_channels(result.layers, result.specs, arrays.view_layer)
+    output_files.check_output_path(path)
+    with output_files.atomic_paths(path, path.with_suffix(".json")) as (exr_tmp, json_tmp):
+        output_files.write_multilayer(exr_tmp, channels,
+                                      {"scene": scene.name, "view_layer": view_layer.name, "frame": frame})
+        output_files.write_json(json_tmp, report)
     return report
 
 
@@ -135,7 +136,7 @@ def prepare(scene=None, view_layer=None, frames: Iterable[int] | None = None, di
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise GILayersError(f"cannot create output folder {folder}: {exc}") from None
-    exr.check_output_path(frame_path(folder, scene, view_layer, frames[0]))  # writable, before any work
+    output_files.check_output_path(frame_path(folder, scene, view_layer, frames[0]))  # writable, before any work
     return FrameJob(scene, view_layer, frames, folder, names, checked)
 
 

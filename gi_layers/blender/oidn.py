@@ -31,7 +31,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core import exr
+from ..core import output_files
 from ..core.errors import GILayersError
 
 NAME = "GI Layers OIDN"
@@ -135,7 +135,7 @@ def _run(inputs: dict[str, np.ndarray], hdr: bool, inside_render: bool) -> np.nd
         with tempfile.TemporaryDirectory(prefix="gilayers-oidn-") as tmp:
             scene.render.filepath = str(Path(tmp) / "denoised.exr")
             bpy.ops.render.render(write_still=True, scene=scene.name)
-            channels = exr.read_channels(scene.render.filepath)
+            channels = output_files.read_channels(scene.render.filepath)
     finally:
         for image in set(bpy.data.images) - images:  # ours, Blender's "Render Result", 4.5's "Viewer Node"
             image[MARK] = image.get(MARK, "made by Blender")

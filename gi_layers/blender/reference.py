@@ -16,7 +16,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core import exr
+from ..core import output_files
 from ..core.errors import GILayersError
 from ..core.graph import LayerSpec
 from ..core.passes import GRAPH
@@ -80,7 +80,7 @@ def render_channels(scene, view_layer) -> tuple[dict, float]:
         seconds = time.perf_counter() - started
         if not path.exists():
             raise GILayersError("Cycles wrote no image")
-        return exr.read_channels(path), seconds
+        return output_files.read_channels(path), seconds
 
 
 def render_reference(scene, view_layer, samples: int, ao_distance: float | None = None, seed: int = 0) -> tuple[dict, dict]:

@@ -123,11 +123,10 @@ def atrous_texture(owner: GLObjects, signal, components: int, guides: dict, size
     return source
 
 
-def upload_guides(position: np.ndarray, normal: np.ndarray):
-    """Guide textures from arrays: ``position`` (H, W, 4) xyz + 1 where there is a
-    surface, ``normal`` (H, W, 3 or 4) unit normals, in the image's row order. Returns
-    (guides for ``atrous``, a function releasing them)."""
-    owner = GLObjects()
+def upload_guides(owner: GLObjects, position: np.ndarray, normal: np.ndarray) -> dict:
+    """Guide textures for ``atrous`` from arrays, ``owner``'s to release: ``position``
+    (H, W, 4) xyz + 1 where there is a surface, ``normal`` (H, W, 3 or 4) unit normals,
+    in the image's row order."""
     h, w = position.shape[:2]
     textures = {}
     for name, data in (("u_surface_position", position), ("u_surface_normal", normal)):
@@ -135,7 +134,7 @@ def upload_guides(position: np.ndarray, normal: np.ndarray):
         if data.shape[2] == 3:
             data = np.concatenate([data, np.zeros((h, w, 1), np.float32)], axis=2)
         textures[name] = owner.texture((w, h), 4, data.tobytes())
-    return textures, owner.release
+    return textures
 
 
 def atrous(image: np.ndarray, guides: dict, footprint: Footprint, iterations: int,

@@ -1,6 +1,6 @@
 """OpenEXR scanline files in pure numpy + zlib: GI Layers' EXRs where OpenImageIO is missing.
 
-Blender's own builds carry OpenImageIO's Python module, and ``exr.py`` uses it. Some
+Blender's own builds carry OpenImageIO's Python module, and ``output_files.py`` uses it. Some
 Blenders (Linux distribution packages, custom builds) do not, and an extension cannot
 bundle it (a large native wheel per platform and Python). This module writes and reads
 the files GI Layers needs without it: single-part scanline images of FLOAT or HALF
@@ -107,7 +107,7 @@ def write(path: str | os.PathLike, channels: dict[str, np.ndarray], attributes: 
 
     ``attributes`` become string attributes of the header (names and values as given);
     ``pixel_type`` is ``float`` or ``half``; ``compression`` ``zip``, ``zips`` or ``none``.
-    Not atomic by itself: write into a path from ``exr.atomic_paths``.
+    Not atomic by itself: write into a path from ``output_files.atomic_paths``.
     """
     if not channels:
         raise OutputError("nothing to write: no channels")

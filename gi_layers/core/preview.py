@@ -12,7 +12,7 @@ import zlib
 
 import numpy as np
 
-from . import exr
+from . import output_files
 from .errors import OutputError
 from .passes.gbuffer import BACKGROUND_DEPTH
 
@@ -50,10 +50,10 @@ def contact_sheet(layers: dict[str, np.ndarray], gap: int = 4) -> np.ndarray:
 
 
 def write_png(path, rgb: np.ndarray) -> None:
-    """8-bit PNG of an (H, W, 3) image in [0, 1] (not atomic: see ``exr.atomic_paths``)."""
+    """8-bit PNG of an (H, W, 3) image in [0, 1] (not atomic: see ``output_files.atomic_paths``)."""
     pixels = np.ascontiguousarray((np.clip(rgb, 0, 1) * 255 + 0.5).astype(np.uint8))
     h, w, c = pixels.shape
-    oiio = exr._openimageio_or_none()
+    oiio = output_files.openimageio_or_none()
     if oiio is None:
         _write_png_zlib(path, pixels)
         return

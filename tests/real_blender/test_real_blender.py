@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gi_layers.core import exr
+from gi_layers.core import output_files
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/, for the helpers shared with the bpy tests
 from depth_match import assert_same_depth  # noqa: E402
@@ -78,12 +78,12 @@ def test_background_animation_composites_the_frames_ao(shot):
     assert "GI Layers: frame 1" in run.stdout and "GI Layers: frame 2" in run.stdout
     previous = None
     for frame in (1, 2):
-        layers = exr.read_channels(shot / "gilayers" / f"Scene_ViewLayer_{frame:04d}.exr")
+        layers = output_files.read_channels(shot / "gilayers" / f"Scene_ViewLayer_{frame:04d}.exr")
         report = json.loads((shot / "gilayers" / f"Scene_ViewLayer_{frame:04d}.json").read_text())
         assert report["frame"] == frame and set(report["layers"]) == {"ao_gtao", "depth"}
-        composited = exr.read_channels(shot / "render" / f"f_{frame:04d}.exr")
+        composited = output_files.read_channels(shot / "render" / f"f_{frame:04d}.exr")
         (image_file,) = (shot / "image").glob(f"*{frame:04d}.exr")
-        image = exr.read_channels(image_file)
+        image = output_files.read_channels(image_file)
         ao, alpha = layers["ViewLayer.AO_GTAO.V"], image["A"]
         covered = alpha == 1
         assert covered.mean() > 0.3 and ao[covered].min() < 0.9  # the box occludes the floor
@@ -107,8 +107,8 @@ def render_mode_shot():
 def assert_layers_are_of_the_rendered_geometry(folder, rendered):
     """GI Layers' depth of the render is Cycles' Depth pass of the same render (the EXR
     ``rendered``), to float rounding, and its report counts the rendered instances."""
-    theirs = exr.read_channels(rendered)["ViewLayer.Depth.Z"][..., None]
-    ours = exr.read_channels(folder / "gilayers" / "Scene_ViewLayer_0001.exr")["ViewLayer.Depth.Z"][..., None]
+    theirs = output_files.read_channels(rendered)["ViewLayer.Depth.Z"][..., None]
+    ours = output_files.read_channels(folder / "gilayers" / "Scene_ViewLayer_0001.exr")["ViewLayer.Depth.Z"][..., None]
     assert_same_depth(ours, theirs)
     report = json.loads((folder / "gilayers" / "Scene_ViewLayer_0001.json").read_text())
     assert report["evaluation"] == "render" and report["scene"]["instances"] == 30, report["scene"]
@@ -147,7 +147,7 @@ def test_scripting_api_from_python_expr_without_ui(shot):
     for frame in (1, 2):
         report = json.loads((out / f"Scene_ViewLayer_{frame:04d}.json").read_text())
         assert report["evaluation"] == "render" and report["frame"] == frame
-        assert sorted(exr.read_channels(out / f"Scene_ViewLayer_{frame:04d}.exr")) == [
+        assert sorted(output_files.read_channels(out / f"Scene_ViewLayer_{frame:04d}.exr")) == [
             "ViewLayer.AO_GTAO.V", "ViewLayer.Depth.Z"]
 
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import gl
+from ..gl_objects import GLObjects
 from .drawing import draw_boxes
 from .errors import BakeError
 from .mesh import BakeMesh, owner_of
@@ -108,20 +109,17 @@ def _owner_counts(prog, textures: BakeTextures, layout: UVLayout, tile: tuple[in
     """How many of the triangles ``ids`` own each texel centre of one tile (flat)."""
     ctx = gl.context()
     _, _, tw, th = tile
-    count_tex = ctx.texture((tw, th), 1, dtype="f4")
-    fbo = ctx.framebuffer(color_attachments=[count_tex])
-    try:
-        fbo.clear(0.0, 0.0, 0.0, 0.0)
+    with GLObjects() as scratch:
+        counts = scratch.target((tw, th))
+        counts.fbo.clear(0.0, 0.0, 0.0, 0.0)
         ctx.enable(ctx.BLEND)
-        ctx.blend_func = ctx.ONE, ctx.ONE
-        draw_boxes(prog, fbo, tile, layout.owner_boxes(ids),
-                   {"u_bake_uvs": textures.uvs, "u_bake_adjacent": textures.adjacent}, {})
-        ctx.disable(ctx.BLEND)
-        return np.frombuffer(count_tex.read(), np.float32)
-    finally:
-        ctx.disable(ctx.BLEND)
-        fbo.release()
-        count_tex.release()
+        try:
+            ctx.blend_func = ctx.ONE, ctx.ONE
+            draw_boxes(prog, counts.fbo, tile, layout.owner_boxes(ids),
+                       {"u_bake_uvs": textures.uvs, "u_bake_adjacent": textures.adjacent}, {})
+        finally:
+            ctx.disable(ctx.BLEND)
+        return np.frombuffer(counts.texture.read(), np.float32)
 
 
 def measure_coverage(layout: UVLayout, textures: BakeTextures) -> Coverage:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import gl
+from ..gl_objects import GLObjects
 
 
 def bind(prog, textures: dict, uniforms: dict) -> None:
@@ -31,14 +32,11 @@ def draw_boxes(prog, fbo, tile: tuple[int, int, int, int], groups, textures: dic
     for ids, group_reach in groups:
         if ids.size == 0:
             continue
-        buf = ctx.buffer(np.ascontiguousarray(ids, np.int32).tobytes())
-        vao = ctx.vertex_array(prog, [(buf, "1i /i", "in_triangle")])
-        try:
+        with GLObjects() as scratch:
+            buf = scratch.own(ctx.buffer(np.ascontiguousarray(ids, np.int32).tobytes()))
+            vao = scratch.own(ctx.vertex_array(prog, [(buf, "1i /i", "in_triangle")]))
             fbo.use()
             ctx.viewport = (0, 0, tw, th)
             bind(prog, textures, {"u_tile_origin": (float(x0), float(y0)),
                                   "u_tile_size": (float(tw), float(th)), "u_reach": group_reach, **uniforms})
             vao.render(ctx.TRIANGLES, vertices=6, instances=int(ids.size))
-        finally:
-            vao.release()
-            buf.release()

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..exr import _openimageio, check_output_path
+from ..output_files import openimageio, check_output_path
 from .errors import BakeError
 
 IMAGE_BITS = {".exr": (16, 32), ".png": (8, 16)}
@@ -25,8 +25,8 @@ def check_image_path(path, bits: int | None):
 
 def write_image(path, rgba_bottom_up: np.ndarray, bits: int | None = None) -> None:
     """Write an RGBA bake (row 0 at the bottom) to EXR (half or float) or PNG (8 or 16
-    bit, linear values: AO is data, not colour). Not atomic: use ``exr.atomic_paths``."""
-    oiio = _openimageio()
+    bit, linear values: AO is data, not colour). Not atomic: use ``output_files.atomic_paths``."""
+    oiio = openimageio()
     path = Path(path)
     suffix = path.suffix.lower()
     bits = bits or (32 if suffix == ".exr" else 16)

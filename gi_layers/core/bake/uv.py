@@ -18,6 +18,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from ..denoise import mean_shift
+from ..gl_objects import GLObjects
 from ..raytrace import grid as grid_build
 from ..scene import SceneArrays
 from .coverage import measure_coverage
@@ -117,9 +118,8 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
     tile_size = max(16, int(tile))
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    data = BakeTextures.upload(meshes, (w, h))
-    grid = None
-    try:
+    with GLObjects() as gpu:
+        data = gpu.own(BakeTextures.upload(meshes, (w, h)))
         layout = plan_layout(data, meshes, (w, h), margin, tile_size)
         coverage = measure_coverage(layout, data)
         warnings = coverage.check(meshes, (w, h), allow_overlap)
@@ -127,6 +127,7 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
 
         t1 = time.perf_counter()
         grid, grid_stats = scene_grid(scene, meshes, distance, density, memory_mb)
+        gpu.own(grid)
         timings["grid_seconds"] = time.perf_counter() - t1
 
         passes = SubtexelPasses.of(samples, subpixel, footprint)
@@ -158,10 +159,6 @@ def _iter_bake_uv(scene: SceneArrays, meshes: list[BakeMesh], size: tuple[int, i
             "grid": grid_stats, "denoise": denoise_report, **timings,
         }
         return UVBakeResult(ao, kind, report, warnings)
-    finally:
-        data.release()
-        if grid is not None:
-            grid.release()
 
 
 def iter_bake_uv(*args, **kwargs) -> Iterator[float]:

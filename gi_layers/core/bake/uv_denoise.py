@@ -38,6 +38,7 @@ from typing import Iterator
 import numpy as np
 
 from .. import denoise, gl
+from ..gl_objects import GLObjects
 from .denoise_settings import LUMINANCE_STOPS, reach
 from .drawing import bind
 from .errors import BakeError
@@ -179,29 +180,28 @@ class UVDenoiser:
             mine = (rects[:, 2] > x0) & (rects[:, 0] < x0 + tw) & (rects[:, 3] > y0) & (rects[:, 1] < y0 + th)
             if not mine.any():
                 continue
-            out = ctx.texture((tw, th), 4, dtype="f4")
-            depth = ctx.depth_texture((tw, th))
-            fbo = ctx.framebuffer(color_attachments=[out], depth_attachment=depth)
-            buffers = [ctx.buffer(np.ascontiguousarray(a).tobytes()) for a in
-                       (border[mine].astype(np.int32), canvas.offsets[border_island[mine]].astype(np.float32),
-                        rects[mine].astype(np.float32), bits[mine])]
-            vao = ctx.vertex_array(prog, [(buffers[0], "1i /i", "in_triangle"), (buffers[1], "2f /i", "in_offset"),
-                                          (buffers[2], "4f /i", "in_rect"), (buffers[3], "1i /i", "in_border")])
-            try:
+            with GLObjects() as scratch:
+                out = scratch.texture((tw, th), 4)
+                fbo = scratch.framebuffer([out], scratch.own(ctx.depth_texture((tw, th))))
+                buffers = [scratch.own(ctx.buffer(np.ascontiguousarray(a).tobytes())) for a in
+                           (border[mine].astype(np.int32), canvas.offsets[border_island[mine]].astype(np.float32),
+                            rects[mine].astype(np.float32), bits[mine])]
+                vao = scratch.own(ctx.vertex_array(prog, [
+                    (buffers[0], "1i /i", "in_triangle"), (buffers[1], "2f /i", "in_offset"),
+                    (buffers[2], "4f /i", "in_rect"), (buffers[3], "1i /i", "in_border")]))
                 fbo.use()
                 fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
                 ctx.viewport = (0, 0, tw, th)
                 ctx.enable(ctx.DEPTH_TEST)
-                ctx.depth_func = "<"
-                bind(prog, {"u_bake_uvs": self.data.uvs, "u_bake_adjacent": self.data.adjacent},
-                     {"u_tile_origin": (float(x0), float(y0)), "u_tile_size": (float(tw), float(th)),
-                      "u_reach": float(self.reach + 1)})
-                vao.render(ctx.TRIANGLES, vertices=6, instances=int(mine.sum()))
+                try:
+                    ctx.depth_func = "<"
+                    bind(prog, {"u_bake_uvs": self.data.uvs, "u_bake_adjacent": self.data.adjacent},
+                         {"u_tile_origin": (float(x0), float(y0)), "u_tile_size": (float(tw), float(th)),
+                          "u_reach": float(self.reach + 1)})
+                    vao.render(ctx.TRIANGLES, vertices=6, instances=int(mine.sum()))
+                finally:
+                    ctx.disable(ctx.DEPTH_TEST)
                 link = np.frombuffer(out.read(), np.float32).reshape(th, tw, 4)
-            finally:
-                ctx.disable(ctx.DEPTH_TEST)
-                for obj in (vao, *buffers, fbo, depth, out):
-                    obj.release()
             region = canvas.source[y0:y0 + th, x0:x0 + tw]
             ys, xs = np.nonzero((link[..., 3] > 0.5) & ~canvas.own[y0:y0 + th, x0:x0 + tw])
             q = np.floor(link[ys, xs, :2]).astype(np.int64)
@@ -233,12 +233,10 @@ class UVDenoiser:
             at = np.where(valid, source, 0)
             scale = self.texel[np.maximum(canvas.island[ay0:ay1, ax0:ax1], 0)][..., None]
             signal = np.where(valid, ao[at], 0.0).astype(np.float32)[..., None]
-            guides, release = denoise.upload_guides(np.concatenate([position[at] / scale, valid[..., None]], axis=-1),
-                                                    normal[at])
-            try:
+            with GLObjects() as scratch:
+                guides = denoise.upload_guides(
+                    scratch, np.concatenate([position[at] / scale, valid[..., None]], axis=-1), normal[at])
                 result = denoise.atrous(signal, guides, footprint, self.iterations, LUMINANCE_STOPS)
-            finally:
-                release()
             interior = result[y0 - ay0:y0 - ay0 + th, x0 - ax0:x0 - ax0 + tw, 0]
             flat_out[canvas.source[y0:y0 + th, x0:x0 + tw][own]] = interior[own]
             yield

@@ -16,12 +16,14 @@ With denoising the tiles also keep each texel's face and its centre's surface sa
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Iterator
 
 import numpy as np
 
 from .. import gl
-from ..raytrace.ao import SURFACE_TEXTURES, surface_targets, trace_ao
+from ..gl_objects import GLObjects, RenderTarget
+from ..raytrace.ao import SurfaceSamples, trace_ao
 from .coverage import Coverage
 from .drawing import draw_boxes
 from .guides import UVGuides
@@ -37,23 +39,24 @@ def locator_rules(margin: int, margin_type: str, conservative: bool) -> dict:
             "u_conservative": int(bool(conservative))}
 
 
+@dataclass(frozen=True)
 class _TileTargets:
-    """The textures and framebuffers one tile is located and traced in."""
+    """What one tile is located and traced in: the locator (each texel's triangle, drawn
+    with a depth test that picks the face owning a shared texel), the sub-texel pass's
+    sample points, and the surface samples the rays leave from."""
 
-    def __init__(self, size: tuple[int, int]):
-        ctx = gl.context()
-        self.locator, self.points = (ctx.texture(size, 4, dtype="f4") for _ in range(2))
-        for tex in (self.locator, self.points):
-            tex.filter = (ctx.NEAREST, ctx.NEAREST)
-        self.depth = ctx.depth_texture(size)
-        self.locator_fbo = ctx.framebuffer(color_attachments=[self.locator], depth_attachment=self.depth)
-        self.points_fbo = ctx.framebuffer(color_attachments=[self.points])
-        self.surfaces, self.surfaces_fbo = surface_targets(size)
+    locator: object
+    locator_fbo: object
+    points: RenderTarget
+    surfaces: SurfaceSamples
 
-    def release(self) -> None:
-        for obj in (self.locator_fbo, self.points_fbo, self.depth, self.locator, self.points, self.surfaces_fbo,
-                    *self.surfaces.values()):
-            obj.release()
+    @classmethod
+    def create(cls, owner: GLObjects, size: tuple[int, int]) -> _TileTargets:
+        """Empty targets of one tile's ``size``, ``owner``'s to release."""
+        locator = owner.texture(size, 4)
+        depth = owner.own(gl.context().depth_texture(size))
+        return cls(locator, owner.framebuffer([locator], depth), owner.target(size, 4),
+                   SurfaceSamples.create(owner, size))
 
 
 class UVTiles:
@@ -83,17 +86,13 @@ class UVTiles:
 
     def _bake_tile(self, tile_index: int, tile: tuple[int, int, int, int], ids: np.ndarray) -> Iterator[None]:
         x0, y0, tw, th = tile
-        targets = _TileTargets((tw, th))
         total = np.zeros((th, tw), np.float64)
-        try:
+        with GLObjects() as scratch:
+            targets = _TileTargets.create(scratch, (tw, th))
             t0 = time.perf_counter()
             self._locate(tile_index, tile, ids, targets)
             self.locate_seconds += time.perf_counter() - t0
             yield from self._trace(tile_index, tile, targets, total)
-        finally:
-            ctx = gl.context()
-            ctx.disable(ctx.DEPTH_TEST)
-            targets.release()
         self.ao[y0:y0 + th, x0:x0 + tw] = (total / self.passes.samples).astype(np.float32)
 
     def _locate(self, tile_index: int, tile: tuple[int, int, int, int], ids: np.ndarray,
@@ -104,16 +103,18 @@ class UVTiles:
         prog = gl.program("bake/locate.vert", "bake/locate.frag")
         targets.locator_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(ctx.DEPTH_TEST)
-        ctx.depth_func = "<"
-        draw_boxes(prog, targets.locator_fbo, tile, self.layout.locator_boxes(ids), self.uv_textures,
-                   {**self.rules, "u_owners_only": 0})
-        if self.coverage.has_shared(tile_index):
-            # Texel centres two or more faces own go to the last face: only owners
-            # drawn again, in triangle order, equal depths passing (bake/locate.frag).
-            ctx.depth_func = "<="
-            draw_boxes(prog, targets.locator_fbo, tile, self.layout.owner_boxes(ids), self.uv_textures,
-                       {**self.rules, "u_owners_only": 1})
-        ctx.disable(ctx.DEPTH_TEST)
+        try:
+            ctx.depth_func = "<"
+            draw_boxes(prog, targets.locator_fbo, tile, self.layout.locator_boxes(ids), self.uv_textures,
+                       {**self.rules, "u_owners_only": 0})
+            if self.coverage.has_shared(tile_index):
+                # Texel centres two or more faces own go to the last face: only owners
+                # drawn again, in triangle order, equal depths passing (bake/locate.frag).
+                ctx.depth_func = "<="
+                draw_boxes(prog, targets.locator_fbo, tile, self.layout.owner_boxes(ids), self.uv_textures,
+                           {**self.rules, "u_owners_only": 1})
+        finally:
+            ctx.disable(ctx.DEPTH_TEST)
         loc = np.frombuffer(targets.locator.read(), np.float32).reshape(th, tw, 4)
         kind = self.kind[y0:y0 + th, x0:x0 + tw]
         kind[...] = np.rint(loc[..., 3]).astype(np.uint8)
@@ -130,21 +131,20 @@ class UVTiles:
         """Trace the located texels pass by pass, summing each pass's rays into ``total``."""
         x0, y0, tw, th = tile
         for j, (rays, offset) in enumerate(zip(self.passes.rays, self.passes.offsets, strict=True)):
-            gl.fullscreen("bake/subtexel.frag", targets.points_fbo, {"u_locator": targets.locator, **self.uv_textures},
+            gl.fullscreen("bake/subtexel.frag", targets.points.fbo, {"u_locator": targets.locator, **self.uv_textures},
                           {"u_tile_origin": (float(x0), float(y0)), "u_jitter": tuple(float(x) for x in offset)})
-            gl.fullscreen("bake/points.frag", targets.surfaces_fbo,
-                          {"u_locator": targets.points, "u_bake_vertices": self.textures.vertices,
+            gl.fullscreen("bake/points.frag", targets.surfaces.fbo,
+                          {"u_locator": targets.points.texture, "u_bake_vertices": self.textures.vertices,
                            "u_bake_normals": self.textures.normals})
             t0 = time.perf_counter()
             # One seed per tile and the sequence continued across passes: the
             # directions stay one stratified set while the passes move the points.
-            part = trace_ao(self.grid, {name: targets.surfaces[name] for name in SURFACE_TEXTURES}, (tw, th), rays,
-                            self.distance, trace_seed(self.seed, tile_index), self.batch,
-                            first_sample=self.passes.first_sample(j))
+            part = trace_ao(self.grid, targets.surfaces.textures, (tw, th), rays, self.distance,
+                            trace_seed(self.seed, tile_index), self.batch, first_sample=self.passes.first_sample(j))
             self.trace_seconds += time.perf_counter() - t0
             total += part.astype(np.float64) * rays
             if self.guides is not None and j == 0:  # pass 0 samples the texel centres: the guides
-                self.guides.add_surfaces(x0, y0, *(np.frombuffer(targets.surfaces[name].read(), np.float32)
+                self.guides.add_surfaces(x0, y0, *(np.frombuffer(targets.surfaces.textures[name].read(), np.float32)
                                                    .reshape(th, tw, 4)
                                                    for name in ("u_surface_position", "u_surface_normal")))
             yield

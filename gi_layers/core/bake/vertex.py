@@ -13,8 +13,9 @@ from typing import Callable, Iterator
 import numpy as np
 
 from .. import gl
+from ..gl_objects import GLObjects
 from ..raytrace import grid as grid_build
-from ..raytrace.ao import SURFACE_TEXTURES, surface_targets, trace_ao
+from ..raytrace.ao import SurfaceSamples, trace_ao
 from ..scene import SceneArrays
 from .denoise_settings import check_denoise
 from .errors import BakeError
@@ -52,7 +53,6 @@ def _trace_points(textures: BakeTextures, grid, tri: np.ndarray, weights: np.nda
                   seed: int, batch: int) -> Iterator[float]:
     """The AO at each point (triangle, barycentric weights), traced draw by draw: yields
     the share of the points done, returns their AO."""
-    ctx = gl.context()
     ao = np.zeros(tri.size, np.float64)
     for index, start in enumerate(range(0, tri.size, POINTS_PER_DRAW)):
         stop = min(tri.size, start + POINTS_PER_DRAW)
@@ -63,17 +63,12 @@ def _trace_points(textures: BakeTextures, grid, tri: np.ndarray, weights: np.nda
         loc[:n, 0] = tri[start:stop].astype(np.uint32).view(np.float32)
         loc[:n, 1:3] = weights[start:stop, 1:3]
         loc[:n, 3] = 1.0
-        loc_tex = ctx.texture((width, rows), 4, loc.tobytes(), dtype="f4")
-        loc_tex.filter = (ctx.NEAREST, ctx.NEAREST)
-        surfaces, fbo = surface_targets((width, rows))
-        try:
-            gl.fullscreen("bake/points.frag", fbo, {"u_locator": loc_tex, "u_bake_vertices": textures.vertices,
-                                                    "u_bake_normals": textures.normals})
-            part = trace_ao(grid, {name: surfaces[name] for name in SURFACE_TEXTURES}, (width, rows), rays,
-                            distance, trace_seed(seed, index), batch)
-        finally:
-            for obj in (fbo, loc_tex, *surfaces.values()):
-                obj.release()
+        with GLObjects() as scratch:
+            loc_tex = scratch.texture((width, rows), 4, loc.tobytes())
+            surfaces = SurfaceSamples.create(scratch, (width, rows))
+            gl.fullscreen("bake/points.frag", surfaces.fbo, {"u_locator": loc_tex, "u_bake_vertices": textures.vertices,
+                                                             "u_bake_normals": textures.normals})
+            part = trace_ao(grid, surfaces.textures, (width, rows), rays, distance, trace_seed(seed, index), batch)
         ao[start:stop] = part.reshape(-1)[:n]
         yield stop / tri.size
     return ao
@@ -91,11 +86,11 @@ def _iter_bake_vertices(scene: SceneArrays, mesh: BakeMesh, samples: int, distan
     t0 = time.perf_counter()
     tri, weights, group, groups, corner_group = neighbourhood_points(mesh, domain, points, seed)
     rays = max(1, -(-samples // points))
-    data = BakeTextures.upload([mesh])
-    grid = None
-    try:
+    with GLObjects() as gpu:
+        data = gpu.own(BakeTextures.upload([mesh]))
         t1 = time.perf_counter()
         grid, grid_stats = scene_grid(scene, [mesh], distance, density, memory_mb)
+        gpu.own(grid)
         grid_seconds = time.perf_counter() - t1
         ao = yield from _trace_points(data, grid, tri, weights, rays, distance, seed, batch)
         sums = np.bincount(group, weights=ao, minlength=groups)
@@ -116,10 +111,6 @@ def _iter_bake_vertices(scene: SceneArrays, mesh: BakeMesh, samples: int, distan
             "grid_seconds": grid_seconds, "total_seconds": time.perf_counter() - t0,
         }
         return VertexBakeResult(values.astype(np.float32), domain, report)
-    finally:
-        data.release()
-        if grid is not None:
-            grid.release()
 
 
 def iter_bake_vertices(*args, **kwargs) -> Iterator[float]:

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import gl
 from ..gl_objects import GLObjects
 from ..readback import texture_rows
 from .gpu import GridTextures
@@ -21,21 +20,11 @@ from .progressive import accumulate
 SURFACE_TEXTURES = ("u_surface_position", "u_surface_normal", "u_surface_geometric", "u_surface_lift")
 
 
-def surface_targets(size: tuple[int, int]) -> tuple[dict, object]:
-    """Four empty RGBA32F surface-sample textures of ``size`` and a framebuffer over them."""
-    ctx = gl.context()
-    textures = {}
-    for name in SURFACE_TEXTURES:
-        tex = ctx.texture(size, 4, dtype="f4")
-        tex.filter = (ctx.NEAREST, ctx.NEAREST)
-        textures[name] = tex
-    return textures, ctx.framebuffer(color_attachments=list(textures.values()))
-
-
 @dataclass(frozen=True)
 class SurfaceSamples:
     """Surface samples on the GPU (``raytrace/surfaces.glsl``): ``textures`` by sampler
-    name (``SURFACE_TEXTURES``), as the shaders that start rays from them bind them."""
+    name (``SURFACE_TEXTURES``), as the shaders that start rays from them bind them, and
+    ``fbo``, the framebuffer a shader writes them through."""
 
     textures: dict
     fbo: object
@@ -43,16 +32,13 @@ class SurfaceSamples:
 
     @classmethod
     def create(cls, owner: GLObjects, size: tuple[int, int]) -> SurfaceSamples:
-        return owner.own(cls(*surface_targets(size), size))
+        """Empty RGBA32F surface samples of ``size``, ``owner``'s to release."""
+        textures = {name: owner.texture(size, 4) for name in SURFACE_TEXTURES}
+        return cls(textures, owner.framebuffer(list(textures.values())), size)
 
     def covered(self) -> np.ndarray:
         """(H, W) bool, GL row order: the texels that hold a surface (position.w = 1)."""
         return texture_rows(self.textures["u_surface_position"], 4)[..., 3] > 0.5
-
-    def release(self) -> None:
-        self.fbo.release()
-        for tex in self.textures.values():
-            tex.release()
 
 
 def trace_ao(grid: GridTextures, surfaces: dict, size: tuple[int, int], samples: int, distance: float,

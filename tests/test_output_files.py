@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gi_layers.core import exr
+from gi_layers.core import output_files
 from gi_layers.core.errors import GILayersError, OutputError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -22,9 +22,9 @@ def test_round_trip_keeps_names_and_values(tmp_path):
         "ViewLayer.Normal.Y": -rng.random((5, 7), dtype=np.float32),
     }
     path = tmp_path / "layers.exr"
-    with exr.atomic_path(path) as tmp:
-        exr.write_multilayer(tmp, channels)
-    back = exr.read_channels(path)
+    with output_files.atomic_path(path) as tmp:
+        output_files.write_multilayer(tmp, channels)
+    back = output_files.read_channels(path)
     assert sorted(back) == sorted(channels)  # OpenEXR stores channel lists sorted by name
     for name, data in channels.items():
         np.testing.assert_array_equal(back[name], data)
@@ -32,14 +32,15 @@ def test_round_trip_keeps_names_and_values(tmp_path):
 
 def test_a_failed_write_keeps_the_previous_files_and_leaves_no_temporary(tmp_path):
     image, report = tmp_path / "layers.exr", tmp_path / "layers.json"
-    with exr.atomic_paths(image, report) as (image_tmp, report_tmp):
-        exr.write_multilayer(image_tmp, {"ViewLayer.Depth.Z": np.ones((2, 2))})
-        exr.write_json(report_tmp, {"ok": True})
+    with output_files.atomic_paths(image, report) as (image_tmp, report_tmp):
+        output_files.write_multilayer(image_tmp, {"ViewLayer.Depth.Z": np.ones((2, 2))})
+        output_files.write_json(report_tmp, {"ok": True})
     before = image.read_bytes(), report.read_bytes()
     with pytest.raises(OutputError):
-        with exr.atomic_paths(image, report) as (image_tmp, report_tmp):
-            exr.write_json(report_tmp, {"ok": False})
-            exr.write_multilayer(image_tmp, {"ViewLayer.A.X": np.ones((2, 2)), "ViewLayer.B.X": np.ones((3, 2))})
+        with output_files.atomic_paths(image, report) as (image_tmp, report_tmp):
+            output_files.write_json(report_tmp, {"ok": False})
+            output_files.write_multilayer(image_tmp,
+                                          {"ViewLayer.A.X": np.ones((2, 2)), "ViewLayer.B.X": np.ones((3, 2))})
     assert (image.read_bytes(), report.read_bytes()) == before
     assert sorted(os.listdir(tmp_path)) == ["layers.exr", "layers.json"]
 
@@ -47,8 +48,8 @@ def test_a_failed_write_keeps_the_previous_files_and_leaves_no_temporary(tmp_pat
 def test_written_files_get_the_mode_open_would_give_them(tmp_path):
     old = os.umask(0o022)
     try:
-        with exr.atomic_path(tmp_path / "r.json") as tmp:
-            exr.write_json(tmp, {})
+        with output_files.atomic_path(tmp_path / "r.json") as tmp:
+            output_files.write_json(tmp, {})
     finally:
         os.umask(old)
     assert (tmp_path / "r.json").stat().st_mode & 0o777 == 0o644
@@ -57,7 +58,7 @@ def test_written_files_get_the_mode_open_would_give_them(tmp_path):
 def test_an_exception_inside_an_atomic_write_removes_the_temporary(tmp_path):
     target = tmp_path / "report.json"
     with pytest.raises(RuntimeError):
-        with exr.atomic_path(target) as tmp:
+        with output_files.atomic_path(target) as tmp:
             tmp.write_text("partial")
             raise RuntimeError("interrupted")
     assert os.listdir(tmp_path) == []
@@ -73,20 +74,20 @@ def test_an_exception_inside_an_atomic_write_removes_the_temporary(tmp_path):
 )
 def test_unusable_output_paths_are_refused_before_any_work(tmp_path, make_path, message):
     with pytest.raises(OutputError, match=message):
-        exr.check_output_path(make_path(tmp_path))
+        output_files.check_output_path(make_path(tmp_path))
 
 
 def test_read_only_folder_is_refused(tmp_path, monkeypatch):
     # Runs as root in CI, where chmod cannot make a folder unwritable: ask os.access.
-    monkeypatch.setattr(exr.os, "access", lambda path, mode: False)
+    monkeypatch.setattr(output_files.os, "access", lambda path, mode: False)
     with pytest.raises(OutputError, match="not writable"):
-        exr.check_output_path(tmp_path / "x.exr")
+        output_files.check_output_path(tmp_path / "x.exr")
 
 
 def test_a_file_in_place_of_the_folder_is_refused(tmp_path):
     (tmp_path / "file").write_text("")
     with pytest.raises(OutputError, match="does not exist"):
-        exr.check_output_path(tmp_path / "file" / "x.exr")
+        output_files.check_output_path(tmp_path / "file" / "x.exr")
 
 
 # A set as render writes it (EXR, report, preview) and as bench caches rows (report
@@ -129,7 +130,7 @@ def _commit(folder, names, monkeypatch, failing_calls):
 
     monkeypatch.setattr(os, "replace", replace)
     try:
-        with exr.atomic_paths(*(folder / n for n in names)) as temporaries:
+        with output_files.atomic_paths(*(folder / n for n in names)) as temporaries:
             for tmp, name in zip(temporaries, names, strict=True):
                 tmp.write_text(f"new {name}")
     except OSError:
@@ -185,7 +186,7 @@ def test_without_openimageio_the_message_says_what_installs_it(monkeypatch):
     monkeypatch.setitem(sys.modules, "OpenImageIO", None)  # import OpenImageIO raises ImportError
     monkeypatch.delitem(sys.modules, "bpy", raising=False)  # not inside Blender: no bundled copy to find
     with pytest.raises(GILayersError) as refused:
-        exr._openimageio()
+        output_files.openimageio()
     message = str(refused.value)
     assert f"{sys.executable} -m pip install OpenImageIO" in message
     named = re.findall(r"(?:scripts|requirements)/[\w.-]*", message)

@@ -1,11 +1,18 @@
-"""Multilayer EXR in and out, through OpenImageIO, written atomically.
+"""The files a render or a bake writes, and reading them back: multilayer EXRs, images
+and JSON reports, never half-written.
 
-Channel names follow Blender's multilayer convention ``ViewLayer.Pass.Channel``, so an
-Image node in the compositor shows one socket per pass. Callers write into
-temporary paths from ``atomic_paths`` which are renamed into place only when every
-file of the set is complete, the set's JSON report last: a report stands only beside
-the files written with it, and a failed or interrupted write leaves the previous set
-(or none), never a mix of two.
+A render's EXR, its preview and its report belong together, and whoever reads them
+(a compositor, a script, the next run) must never find a half-written file or files
+of two runs side by side. Callers therefore write into temporary paths from
+``atomic_paths``, which are renamed into place only when every file of the set is
+complete, the set's JSON report last: a report stands only beside the files written
+with it, and a failed or interrupted write leaves the previous set (or none), never a
+mix of two.
+
+EXR channels are named as Blender's multilayer files name them,
+``ViewLayer.Pass.Channel``, so an Image node in the compositor shows one socket per
+pass. They go through OpenImageIO (``openimageio``), or ``openexr`` in a Blender that
+has none.
 """
 
 from __future__ import annotations
@@ -24,12 +31,12 @@ from . import openexr
 from .errors import GILayersError, OutputError
 
 
-def _openimageio():
+def openimageio():
     """OpenImageIO from the environment, or the copy bundled inside Blender.
 
     Blender ships OIIO's Python module outside ``sys.path``; when running inside
     Blender (``bpy`` already imported) that copy is used rather than failing. Where
-    there is none, ``_openimageio_or_none`` lets EXRs go through ``openexr`` instead.
+    there is none, ``openimageio_or_none`` lets EXRs go through ``openexr`` instead.
     """
     try:
         import OpenImageIO
@@ -51,10 +58,10 @@ def _openimageio():
         "pinned in requirements/), or use a Blender that bundles it, as blender.org's builds do")
 
 
-def _openimageio_or_none():
+def openimageio_or_none():
     """OpenImageIO where it can be had, else None (the EXR functions then use ``openexr``)."""
     try:
-        return _openimageio()
+        return openimageio()
     except (GILayersError, ImportError):  # ImportError: a copy that is there but broken
         return None
 
@@ -209,7 +216,7 @@ def write_multilayer(path: str | os.PathLike, channels: dict[str, np.ndarray], m
     h, w = planes[0].shape
     if any(p.shape != (h, w) for p in planes):
         raise OutputError("all channels of one EXR must have the same size")
-    oiio = _openimageio_or_none()
+    oiio = openimageio_or_none()
     if oiio is None:
         openexr.write(path, dict(zip(names, planes, strict=True)), {f"gilayers:{k}": v for k, v in (metadata or {}).items()})
         return
@@ -246,7 +253,7 @@ def read_channels(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """
     if not Path(path).is_file():
         raise GILayersError(f"{path} does not exist")
-    oiio = _openimageio_or_none()
+    oiio = openimageio_or_none()
     if oiio is None:
         return {name: data for part in openexr.read(path) for name, data in part["channels"].items()}
     inp = oiio.ImageInput.open(str(path))
@@ -303,7 +310,7 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise GILayersError(f"image {path} does not exist")
-    oiio = _openimageio_or_none()
+    oiio = openimageio_or_none()
     if oiio is None:
         if path.suffix.lower() != ".exr":
             raise GILayersError(f"image {path}: this Blender has no OpenImageIO, so only EXR images can be "
