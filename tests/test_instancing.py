@@ -54,6 +54,17 @@ def field_scene(rng, offset=0.0):
     return SceneArrays(CAMERA, [sphere, soup, floor], np.array([0] * 24 + [1] * 8 + [2]), matrices)
 
 
+def exact_corners(scene):
+    """(T, 3, 3) float64 view-space corners in ``flatten``'s order: mesh by mesh, each
+    mesh's instances in order, each copy's triangles in the mesh's order."""
+    parts = []
+    for index, mesh in enumerate(scene.meshes):
+        corners = mesh.vertex_positions[mesh.corner_vertices[mesh.triangles]].astype(np.float64)
+        for m in scene.instance_to_camera[scene.instance_mesh == index]:
+            parts.append(corners @ m[:3, :3].T + m[:3, 3])
+    return np.concatenate(parts)
+
+
 def as_flattened_index(hits, world, instances, scene):
     """The index of each hit's triangle in ``flatten(scene)``: what the brute force
     numbers (the instance each triangle of it belongs to, and its place in its mesh)."""
@@ -81,7 +92,7 @@ def trace_modes(textures, o, d, tmin=0.0, tmax=np.inf, any_hit=False, visibility
     return single
 
 
-@pytest.mark.parametrize("offset", [0.0, 30.0])
+@pytest.mark.parametrize("offset", [0.0, 30.0, 30000.0])
 def test_instanced_hits_are_the_flattened_hits(offset):
     rng = np.random.default_rng(4)
     scene = field_scene(rng, offset)
@@ -104,12 +115,14 @@ def test_instanced_hits_are_the_flattened_hits(offset):
             any_hits = trace_modes(textures, o, d, 0.0, 2.0, any_hit=True)
         finally:
             textures.release()
-    expected = brute_force(flatten(scene).vertices, o, d)
+    # The truth is the exact geometry: float64 corners, which instancing keeps (exact in
+    # object space, placed by the float64 matrix) and flattening rounds to float32.
+    expected = brute_force(exact_corners(scene), o, d)
     mapped = type(hits)(hits.t, as_flattened_index(hits, world, instances, scene), hits.uv, hits.instance)
     assert_matches(mapped, expected, min_robust=0.8, label=f"instanced, offset {offset:g}")
     instanced = (hits.instance != NO_INSTANCE) & hits.hit
     assert instanced.mean() > 0.05 and (hits.hit & ~instanced).mean() > 0.05  # both kinds of hit are exercised
-    near = brute_force(flatten(scene).vertices, o, d, 0.0, 2.0)
+    near = brute_force(exact_corners(scene), o, d, 0.0, 2.0)
     robust = near[2]
     np.testing.assert_array_equal(any_hits.hit[robust], near[1][robust] != NO_TRIANGLE)
 
@@ -117,12 +130,12 @@ def test_instanced_hits_are_the_flattened_hits(offset):
 def test_memory_counts_each_mesh_once():
     rng = np.random.default_rng(1)
     sphere = mesh_of("sphere", geodesic_sphere(0.5, 4, [0, 0, 0]))  # 2,048 triangles
-    matrices = random_placements(rng, 400, 30.0, mirrored_share=0)
-    scene = SceneArrays(CAMERA, [sphere], np.zeros(400, np.int32), matrices)
-    world, instances = build_scene_grid(scene)  # 819,200 triangles flattened: instanced by the auto rule
-    assert instances.count == 400 and instances.unique_triangles == 2048 and world.triangles.count == 0
+    matrices = random_placements(rng, 600, 30.0, mirrored_share=0)
+    scene = SceneArrays(CAMERA, [sphere], np.zeros(600, np.int32), matrices)
+    world, instances = build_scene_grid(scene)  # 1,228,800 triangles flattened: instanced by the auto rule
+    assert instances.count == 600 and instances.unique_triangles == 2048 and world.triangles.count == 0
     flat_world, _ = build_scene_grid(scene, instancing="off")
-    assert flat_world.triangles.count == 400 * 2048
+    assert flat_world.triangles.count == 600 * 2048
     assert world.statistics()["gpu_bytes"] + instances.meshes[0].statistics()["gpu_bytes"] \
         < flat_world.statistics()["gpu_bytes"] / 50
     # The top level gives the field about a cell per instance, so few instances share one.
@@ -196,3 +209,30 @@ def test_layers_of_instanced_meshes_are_those_of_their_flattened_copies():
         assert differ.mean() < 0.01, f"{name}: {differ.mean():.2%} of pixels differ"
     covered = flat.layers["ao_rt"][..., 0] > 0
     assert covered.mean() > 0.5 and flat.layers["reflection_rt"].std() > 0.05  # the scene shows something
+
+
+def test_a_long_thin_mesh_keeps_its_grid_of_1024_cells():
+    # A strip 1000 long and 0.5 wide of 24,000 triangles: its grid has the most cells an
+    # axis may have, which must survive the packing of the mesh's grid size.
+    n = 12000
+    x = np.linspace(-500, 500, n + 1)
+    a = np.stack([x[:-1], np.zeros(n), np.zeros(n)], 1)
+    b = np.stack([x[1:], np.zeros(n), np.zeros(n)], 1)
+    c, e = a + [0, 0.5, 0], b + [0, 0.5, 0]
+    strip = mesh_of("strip", np.concatenate([np.stack([a, b, e], 1), np.stack([a, e, c], 1)]))
+    matrices = np.array([np.eye(4), np.eye(4)])
+    matrices[0, :3, 3], matrices[1, :3, 3] = [0, 0, -10], [0, 0, -20]
+    scene = SceneArrays(CAMERA, [strip], np.array([0, 0]), matrices)
+    world, instances = build_scene_grid(scene, instancing="on")
+    assert max(instances.meshes[0].dims) == 1024
+    xs = np.linspace(-490, 490, 200)
+    o = np.stack([xs, np.full(200, 0.25), np.zeros(200)], 1).astype(np.float32)
+    d = np.tile(np.float32([0, 0, -1]), (200, 1))
+    with gl.current():
+        textures = GridTextures.upload(world, instances=instances)
+        try:
+            hits = trace_modes(textures, o, d)
+        finally:
+            textures.release()
+    assert hits.hit.all() and (hits.instance == 0).all()
+    np.testing.assert_allclose(hits.t, 10.0, rtol=1e-6)

@@ -25,15 +25,16 @@ NO_TRIANGLE = 0xFFFFFFFF
 
 # Instances (raytrace/instances.py): a reference with this bit set names an instance,
 # not a triangle; a hit on no instance (a flattened triangle, or none) has NO_INSTANCE.
-# Per instance INSTANCE_TEXELS RGBA32UI texels (view-to-object rows, object-to-view
-# rows, then mesh, visibility bits | INSTANCE_MIRRORED, terminator cutoff bits and the
-# scene's instance index); per mesh MESH_TEXELS (its grid's corner and first top cell,
-# cell size and packed dims); per mesh top cell MESH_CELL_TEXELS (as the world's top
-# cell, then its leaf grid's corner and cell size as float bits).
+# Per instance INSTANCE_TEXELS RGBA32UI texels of float bits: the inverse of its linear
+# part (3 rows), its translation split in two float32s (high, low), its object-to-view
+# map (3 rows of 4), then mesh, visibility bits | INSTANCE_MIRRORED, terminator cutoff
+# and the scene's instance index; per mesh MESH_TEXELS (its grid's corner and first top
+# cell, cell size and packed dims - 1); per mesh top cell MESH_CELL_TEXELS (as the
+# world's top cell, then its leaf grid's corner and cell size as float bits).
 INSTANCE_REFERENCE = 1 << 31
 NO_INSTANCE = 0xFFFFFFFF
 INSTANCE_MIRRORED = 1 << 31
-INSTANCE_TEXELS = 7
+INSTANCE_TEXELS = 9
 INSTANCE_ROW_BITS = 9
 MESH_TEXELS = 2
 MESH_CELL_TEXELS = 3

@@ -138,7 +138,7 @@ class SurfacesPass(Pass):
     """What each pixel's camera ray hits, as surface samples (``raytrace/surfaces.glsl``)."""
 
     name = "surfaces"
-    needs = ("grid",)
+    needs = ("grid", "gbuffer")
     makes = ("surfaces",)
 
     def run(self, frame: Frame) -> None:
@@ -146,8 +146,9 @@ class SurfacesPass(Pass):
         size = frame.resources["gbuffer"].size
         grid = frame.resources["grid"]
         surfaces = frame.resources["surfaces"] = SurfaceSamples.create(frame.gpu, size)
+        raster_depth = frame.resources["gbuffer"].depth
         gl.fullscreen(
-            "raytrace/surfaces.frag", surfaces.fbo, grid.textures(),
+            "raytrace/surfaces.frag", surfaces.fbo, {**grid.textures(), "u_raster_depth": raster_depth},
             {**grid.uniforms(), **camera_uniforms(frame, size),
              "u_clip": (float(camera.clip_start), float(camera.clip_end))},
         )

@@ -102,13 +102,14 @@ class ReflectionRTPass(Pass):
         grid = frame.resources["grid"]
         size = frame.resources["gbuffer"].size
         with GLObjects() as scratch:
-            # Laid out as u_tri_vertices is, two texels per triangle.
+            # Two texels per scene instance, SHADING_ROW_BITS to a row.
             shading = scratch.own(gl.row_texture(instance_shading(scene), SHADING_ROW_BITS, "f4"))
             lights, light_uniforms = light_gpu.light_texture(scene.lights)
             scratch.own(lights)
             sums = accumulate(
                 "raytrace/reflection.frag", size, settings.samples, settings.batch,
-                {**grid.textures(), "u_instance_shading": shading, "u_lights": lights},
+                {**grid.textures(), "u_instance_shading": shading, "u_lights": lights,
+                 "u_raster_depth": frame.resources["gbuffer"].depth},
                 {**grid.uniforms(), **camera_uniforms(frame, size), **light_uniforms,
                  "u_clip": (float(camera.clip_start), float(camera.clip_end)),
                  "u_world": tuple(float(c) for c in scene.world_color),

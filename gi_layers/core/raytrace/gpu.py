@@ -113,8 +113,11 @@ def _bits(values: np.ndarray) -> np.ndarray:
 
 
 def _packed_dims(dims: np.ndarray) -> np.ndarray:
-    d = dims.astype(np.uint32)
-    return d[..., 0] | (d[..., 1] << 10) | (d[..., 2] << 20)  # 0: no leaf grid
+    """Three counts below 1024 in one uint32, as the shaders' unpack_10_10_10 reads them."""
+    d = np.asarray(dims).astype(np.uint32)
+    if d.size and d.max() >= 1024:
+        raise ValueError(f"grid dimensions {d.max()} do not fit 10 bits")
+    return d[..., 0] | (d[..., 1] << 10) | (d[..., 2] << 20)
 
 
 def top_cells(grid: Grid, leaf_base: int = 0, ref_base: int = 0) -> np.ndarray:
@@ -125,18 +128,26 @@ def top_cells(grid: Grid, leaf_base: int = 0, ref_base: int = 0) -> np.ndarray:
 
 
 def instance_records(instances: Instances) -> np.ndarray:
-    """(K, INSTANCE_TEXELS, 4) uint32: view-to-object rows, object-to-view rows (float
-    bits), then mesh, visibility | INSTANCE_MIRRORED, terminator cutoff bits, the scene's
-    instance index (``grid.glsl``'s Instance)."""
+    """(K, INSTANCE_TEXELS, 4) uint32 (``grid.glsl``'s Instance; float bits): the
+    inverse of the linear part (rows), the translation as a float32 and the float32 of
+    what that leaves out, the object-to-view rows, then mesh, visibility |
+    INSTANCE_MIRRORED, terminator cutoff bits and the scene's instance index.
+
+    A ray is brought into object space as R^-1 ((o - t_high) - t_low): o and t are both
+    far from the camera when the instance is, and o - t keeps its digits only when taken
+    before the rotation (R^-1 o - R^-1 t would cancel them away)."""
     out = np.zeros((max(1, instances.count), INSTANCE_TEXELS, 4), np.uint32)
-    if instances.count:
-        out[: instances.count, 0:3] = _bits(np.linalg.inv(instances.to_view)[:, :3, :])
-        out[: instances.count, 3:6] = _bits(instances.to_view[:, :3, :])
+    k = instances.count
+    if k:
+        m = instances.to_view
+        out[:k, 0:3, :3] = _bits(np.linalg.inv(m[:, :3, :3]))
+        high = m[:, :3, 3].astype(np.float32)
+        out[:k, 3, :3] = _bits(high)
+        out[:k, 4, :3] = _bits(m[:, :3, 3] - high.astype(np.float64))
+        out[:k, 5:8] = _bits(m[:, :3, :])
         flags = np.where(instances.mirrored, np.uint32(INSTANCE_MIRRORED), np.uint32(0))
-        out[: instances.count, 6] = np.stack([instances.mesh.astype(np.uint32),
-                                              (instances.visibility & np.uint32(VISIBLE_ALL)) | flags,
-                                              _bits(instances.terminator_offset),
-                                              instances.scene_index.astype(np.uint32)], axis=1)
+        out[:k, 8] = np.stack([instances.mesh.astype(np.uint32), (instances.visibility & np.uint32(VISIBLE_ALL)) | flags,
+                               _bits(instances.terminator_offset), instances.scene_index.astype(np.uint32)], axis=1)
     return out
 
 
@@ -163,7 +174,7 @@ class _Packed:
         cells = [np.zeros((1, MESH_CELL_TEXELS, 4), np.uint32)]
         for k, g in enumerate(instances.meshes):
             headers[k, 0] = [*_bits(g.lo), cell_base[k]]
-            headers[k, 1] = [*_bits(g.cell_size), _packed_dims(np.array(g.dims))]
+            headers[k, 1] = [*_bits(g.cell_size), _packed_dims(np.array(g.dims) - 1)]  # up to 1024 per axis
             per_cell = np.zeros((int(np.prod(g.dims)), MESH_CELL_TEXELS, 4), np.uint32)
             per_cell[:, 0] = top_cells(g, leaf_base[k + 1], ref_base[k + 1]).reshape(-1, 4)
             per_cell[:, 1, :3] = _bits(g.leaf_lo.reshape(-1, 3))

@@ -73,6 +73,7 @@ BYTES_PER_TOP_PAIR_BUILD = 200  # a (triangle, top cell) pair's leaf-grid corner
 BYTES_PER_TRIANGLE_GPU = 72  # 3 vertices + 3 normals, float32
 BYTES_PER_TOP_CELL_GPU = 48  # first leaf, leaf resolution, first and count of large triangles; leaf box, leaf cell
 BYTES_PER_LEAF_GPU = 8  # first reference, count
+BYTES_PER_INSTANCE_PAIR_BUILD = 64  # an (instance, top cell) pair's cell coordinates, ids and sort order
 
 
 class GridMemoryError(GILayersError):
@@ -107,6 +108,15 @@ class Grid:
         return int(np.count_nonzero(self.references >= INSTANCE_REFERENCE))
 
     @property
+    def largest_instance_list(self) -> int:
+        """The most instances one top cell lists: what a ray may walk in a single cell (a
+        dense cluster of instances in a large scene shares a few top cells)."""
+        lists = self.references[self.references.size - int(self.large_count.sum()):]
+        owner = np.repeat(np.arange(self.large_count.size), self.large_count.reshape(-1))
+        instanced = owner[lists >= INSTANCE_REFERENCE]
+        return int(np.bincount(instanced).max()) if instanced.size else 0
+
+    @property
     def occupied(self) -> np.ndarray:
         """(nz, ny, nx) bool: top cells with something to test."""
         return (self.leaf_dims[..., 0] > 0) | (self.large_count > 0)
@@ -132,6 +142,7 @@ class Grid:
             "references": int(self.references.size),
             "large_triangle_references": int(self.large_count.sum()) - self.instance_references,
             "instance_references": self.instance_references,
+            "largest_instance_list": self.largest_instance_list,
             "references_per_triangle": round(self.references.size / max(1, self.triangles.count), 3),
             "empty_leaf_share": round(1 - occupied_leaves / max(1, leaves), 4),
             "largest_leaf": int(self.ref_count.max()) if leaves else 0,
@@ -194,7 +205,14 @@ def build(triangles: Triangles, density: float = DEFAULT_DENSITY, memory_limit_m
     reach = max(float(np.abs(np.concatenate([lo, hi])).max()), float(np.linalg.norm(hi - lo)))
     magnitude_slack = 16 * np.finfo(np.float32).eps * reach
     top_slack = magnitude_slack + 1e-4 * cell
-    instance_top, instance_refs = _instance_cells(instance_boxes, lo, cell, top_dims, top_slack)
+    def instance_memory_check(pairs: int) -> None:
+        if pairs * (BYTES_PER_INSTANCE_PAIR_BUILD + 4) > limit:
+            raise GridMemoryError(
+                f"listing {len(instance_boxes):,} instances in the ray-tracing grid's cells would need about "
+                f"{pairs * (BYTES_PER_INSTANCE_PAIR_BUILD + 4) / 2**20:,.0f} MB ({pairs:,} instance references), "
+                f"over the limit of {memory_limit_mb:g} MB: raise grid.memory_mb or set grid.instancing=off")
+
+    instance_top, instance_refs = _instance_cells(instance_boxes, lo, cell, top_dims, top_slack, instance_memory_check)
     if count == 0:
         none = np.zeros((nz, ny, nx), np.uint32)
         large_count = np.bincount(instance_top, minlength=top_cells)
@@ -301,16 +319,19 @@ def _bounds(triangles: Triangles, instance_boxes: np.ndarray) -> tuple[np.ndarra
 
 
 def _instance_cells(boxes: np.ndarray, lo: np.ndarray, cell: np.ndarray, dims: np.ndarray,
-                    slack: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                    slack: np.ndarray, check_memory) -> tuple[np.ndarray, np.ndarray]:
     """(top cell, reference) pairs of the instances whose (grown) boxes meet each top
-    cell, grouped by top cell: a box meets exactly the cells of its range of cells."""
+    cell, grouped by top cell: a box meets exactly the cells of its range of cells.
+    ``check_memory(pairs)`` runs before they are made."""
     if not boxes.size:
         return np.zeros(0, np.int64), np.zeros(0, np.uint32)
     top = np.asarray(dims) - 1
     c0 = np.clip(np.floor((boxes[:, 0] - slack - lo) / cell), 0, top).astype(np.int64)
     c1 = np.clip(np.floor((boxes[:, 1] + slack - lo) / cell), 0, top).astype(np.int64)
     span = c1 - c0 + 1
-    which, local = expand_ranges(span.prod(axis=1))
+    counts = span.prod(axis=1)
+    check_memory(int(counts.sum()))
+    which, local = expand_ranges(counts)
     xyz = c0[which] + cell_of(local, span[which])
     top_id = xyz[:, 0] + dims[0] * (xyz[:, 1] + dims[1] * xyz[:, 2])
     order = radix_argsort(top_id, int(np.prod(dims)))

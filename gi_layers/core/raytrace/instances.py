@@ -27,14 +27,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..gpu_layout import INSTANCE_TEXELS
 from ..scene import VISIBLE_ALL, SceneArrays
 from . import grid as grid_build
 from .triangles import DEFAULT_TERMINATOR_OFFSET, Triangles, determinants, flatten, instance_boxes, placed_instances
 
 INSTANCING_CHOICES = ("auto", "on", "off")
-# Below this many triangles over all of a mesh's instances, flattening it costs less
-# than walking a second grid per ray (measured: docs in the README's instancing table).
-INSTANCING_MIN_TRIANGLES = 1 << 18
+# Below this many triangles over all of a mesh's copies, flattening costs less than
+# walking a second grid per ray: measured with scripts/bench_instancing.py (the README's
+# instancing table), a 1080p frame of 16 AO rays per pixel breaks even near 2M flattened
+# triangles, where the flattened build takes about 10 s and 250 MB of GPU memory.
+INSTANCING_MIN_TRIANGLES = 1 << 20
+INSTANCE_BYTES_GPU = 4 * 4 * INSTANCE_TEXELS + 4  # its record and a reference or more
 
 
 @dataclass(frozen=True)
@@ -149,10 +153,13 @@ def build_scene_grid(scene: SceneArrays, box=None, density: float = grid_build.D
     triangles = flatten(scene, box, flat)
     instances = Instances.none()
     reused = 0
+    used = 0  # bytes of the GPU budget the mesh grids and instance records take
     if kept:
         mesh_grids, scene_mesh, parts = [], [], []
         for slot, (index, placed) in enumerate(kept.items()):
-            grid, was_kept = MESH_GRIDS.get(scene.meshes[index], density, memory_limit_mb)
+            grid, was_kept = MESH_GRIDS.get(scene.meshes[index], density, memory_limit_mb - used / 2**20)
+            used += grid.statistics()["gpu_bytes"] + placed.size * INSTANCE_BYTES_GPU
+            _check_budget(used, memory_limit_mb, triangles.count)
             mesh_grids.append(grid)
             reused += was_kept
             scene_mesh.append(index)
@@ -168,11 +175,14 @@ def build_scene_grid(scene: SceneArrays, box=None, density: float = grid_build.D
         instances = Instances(mesh_grids, np.array(scene_mesh, np.int32), mesh, to_view, placed.astype(np.int32),
                               visibility.astype(np.uint32), offsets.astype(np.float32), boxes, reused)
     MESH_GRIDS.keep_only(scene.meshes[i].name for i in kept)
-    world = grid_build.build(triangles, density, memory_limit_mb, box, instances.boxes)
-    total = world.statistics()["gpu_bytes"] + sum(g.statistics()["gpu_bytes"] for g in instances.meshes)
-    if total > memory_limit_mb * 2**20:
-        raise grid_build.GridMemoryError(
-            f"the ray-tracing grids for {triangles.count + instances.unique_triangles:,} triangles would need about "
-            f"{total / 2**20:,.0f} MB on the GPU, over the limit of {memory_limit_mb:g} MB: lower grid.density "
-            "or raise grid.memory_mb")
+    world = grid_build.build(triangles, density, memory_limit_mb - used / 2**20, box, instances.boxes)
+    _check_budget(used + world.statistics()["gpu_bytes"], memory_limit_mb, triangles.count + instances.unique_triangles)
     return world, instances
+
+
+def _check_budget(used: int, memory_limit_mb: float, triangles: int) -> None:
+    """One budget for the world grid, every mesh grid and the instance records."""
+    if used > memory_limit_mb * 2**20:
+        raise grid_build.GridMemoryError(
+            f"the ray-tracing grids for {triangles:,} triangles would need about {used / 2**20:,.0f} MB on the "
+            f"GPU, over the limit of {memory_limit_mb:g} MB: lower grid.density or raise grid.memory_mb")

@@ -51,6 +51,7 @@ uniform usampler2D u_mesh_cells;
 // RAY_WAIT, RAY_DEAD, RAY_INACTIVE, RAY_OVERFLOW and the RAY_VISIBLE_* bits are defined in
 // gi_layers/core/gpu_layout.py and injected into every program.
 #define GRID_INFINITY 3.0e38
+#define GRID_EPSILON 1.1920929e-7  // float32's machine epsilon
 
 // Ray visibility (Blender's Object ray visibility; VISIBLE_* in gi_layers/core/scene.py):
 // each triangle carries its object's bits in v1.w, and a ray skips triangles without
@@ -240,12 +241,14 @@ bool walk_leaves(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, uvec4 top
     return false;
 }
 
-// An instance as the shaders read it. to_object and to_view are the rows of the 3x4
-// affine maps view -> object and object -> view (from the float64 camera-relative
-// matrix, rounded once); flags: the VISIBLE_* bits, | INSTANCE_MIRRORED when the map
-// reverses orientation.
+// An instance as the shaders read it (gpu.py's instance_records writes it), all from
+// its float64 camera-relative matrix, rounded once: inverse_linear, the rows of the
+// inverse of its linear part; t_high + t_low, its translation in two float32s; to_view,
+// the rows of the 3x4 object -> view map; flags, the VISIBLE_* bits, | INSTANCE_MIRRORED
+// when the map reverses orientation.
 struct Instance {
-    vec4 to_object[3];
+    vec3 inverse_linear[3];
+    vec3 t_high, t_low;
     vec4 to_view[3];
     uint mesh;
     uint flags;
@@ -257,13 +260,28 @@ uvec4 instance_texel(uint k, int i) {
     return texelFetch(u_instances, row_texel(k, INSTANCE_ROW_BITS, INSTANCE_TEXELS, i), 0);
 }
 
+uvec4 instance_meta(uint k) {
+    return instance_texel(k, 8);
+}
+
+// The object-space ray: R^-1 ((o - t_high) - t_low). Both o and t lie far from the camera
+// when the instance does; their difference keeps its digits only when taken first.
+void to_object_space(uint k, vec3 o, vec3 d, out vec3 mo, out vec3 md, out vec3 inverse_linear[3]) {
+    for (int i = 0; i < 3; i++) inverse_linear[i] = uintBitsToFloat(instance_texel(k, i).xyz);
+    vec3 local = (o - uintBitsToFloat(instance_texel(k, 3).xyz)) - uintBitsToFloat(instance_texel(k, 4).xyz);
+    mo = vec3(dot(inverse_linear[0], local), dot(inverse_linear[1], local), dot(inverse_linear[2], local));
+    md = vec3(dot(inverse_linear[0], d), dot(inverse_linear[1], d), dot(inverse_linear[2], d));
+}
+
 Instance load_instance(uint k) {
     Instance inst;
     for (int i = 0; i < 3; i++) {
-        inst.to_object[i] = uintBitsToFloat(instance_texel(k, i));
-        inst.to_view[i] = uintBitsToFloat(instance_texel(k, 3 + i));
+        inst.inverse_linear[i] = uintBitsToFloat(instance_texel(k, i).xyz);
+        inst.to_view[i] = uintBitsToFloat(instance_texel(k, 5 + i));
     }
-    uvec4 meta = instance_texel(k, 6);
+    inst.t_high = uintBitsToFloat(instance_texel(k, 3).xyz);
+    inst.t_low = uintBitsToFloat(instance_texel(k, 4).xyz);
+    uvec4 meta = instance_meta(k);
     inst.mesh = meta.x; inst.flags = meta.y; inst.offset_cutoff = uintBitsToFloat(meta.z); inst.scene_index = meta.w;
     return inst;
 }
@@ -272,29 +290,27 @@ vec3 affine_point(vec4 rows[3], vec3 p) {
     return vec3(dot(rows[0].xyz, p) + rows[0].w, dot(rows[1].xyz, p) + rows[1].w, dot(rows[2].xyz, p) + rows[2].w);
 }
 
-vec3 affine_vector(vec4 rows[3], vec3 v) {
-    return vec3(dot(rows[0].xyz, v), dot(rows[1].xyz, v), dot(rows[2].xyz, v));
-}
 
-// The instance's ray: traced through its mesh's grid in object space, over
-// (tmin, tmax] and before the best hit so far. The walk starts where the ray enters the
-// mesh's box, so object-space coordinates stay of the mesh's size however far away the
-// ray began (grid.py sizes the cells' float32 slack for that); distances are kept
-// relative to that entry and turned back into the ray's t. True on a hit in this
-// instance (the best hit is then updated and grid_hit_instance is k).
-bool trace_instance(uint k, vec3 o, vec3 d, float tmin, float tmax, bool any_hit,
+// The instance's ray: traced through its mesh's grid in object space, over the part of
+// (from, tmax] before the best hit so far (hits count down to tmin: a triangle crossing
+// `from` is hit wherever it is hit). The walk starts where that part enters the mesh's
+// box, so object-space coordinates stay of the mesh's size however far away the ray
+// began (grid.py sizes the cells' float32 slack for that); distances are kept relative
+// to that entry and turned back into the ray's t. True on a hit in this instance (the
+// best hit is then updated and grid_hit_instance is k).
+bool trace_instance(uint k, vec3 o, vec3 d, float tmin, float from, float tmax, bool any_hit,
                     inout float best_t, inout uint best_tri, inout vec2 best_uv) {
-    uvec4 meta = instance_texel(k, 6);
+    uvec4 meta = instance_meta(k);
     if ((meta.y & grid_ray_mask & ~INSTANCE_MIRRORED) == 0u) return false;
-    vec4 to_object[3];
-    for (int i = 0; i < 3; i++) to_object[i] = uintBitsToFloat(instance_texel(k, i));
-    vec3 mo = affine_point(to_object, o), md = affine_vector(to_object, d);
+    vec3 mo, md, inverse_linear[3];
+    to_object_space(k, o, d, mo, md, inverse_linear);
     uvec4 h0 = texelFetch(u_meshes, row_texel(meta.x, MESH_ROW_BITS, MESH_TEXELS, 0), 0);
     uvec4 h1 = texelFetch(u_meshes, row_texel(meta.x, MESH_ROW_BITS, MESH_TEXELS, 1), 0);
     vec3 lo = uintBitsToFloat(h0.xyz), cell = uintBitsToFloat(h1.xyz);
-    ivec3 dims = unpack_10_10_10(h1.w);
+    ivec3 dims = unpack_10_10_10(h1.w) + 1;
     float t0, t1;
-    if (!box_clip(mo, md, tmin, min(tmax, best_t), lo, lo + cell * vec3(dims), t0, t1)) return false;
+    if (!box_clip(mo, md, max(tmin, from), min(tmax, best_t), lo, lo + cell * vec3(dims), t0, t1)) return false;
+    uint previous_instance = grid_hit_instance;
     vec3 so = mo + md * t0;
     float start = tmin - t0, entry_best = best_t - t0;
     float local_t = entry_best; uint local_tri = best_tri; vec2 local_uv = best_uv;
@@ -318,18 +334,33 @@ bool trace_instance(uint k, vec3 o, vec3 d, float tmin, float tmax, bool any_hit
         }
         if (!dda_step(md, cell, dims, g)) break;
     }
-    if (local_t == entry_best && local_tri == best_tri) return false;
+    if (local_t == entry_best && local_tri == best_tri) {
+        grid_hit_instance = previous_instance;  // nothing better here: the best hit keeps its instance
+        return false;
+    }
     best_t = local_t + t0; best_tri = local_tri; best_uv = local_uv;
     return true;
 }
 
-// A world top cell's large list: large triangles, and instances (INSTANCE_REFERENCE).
-bool intersect_large_list(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, uint first, uint count, float tmax,
-                          inout float best_t, inout uint best_tri, inout vec2 best_uv) {
+// The ray distance at which it entered its current cell: the last boundary it crossed,
+// one cell's crossing before the next on each axis it moves along.
+float cell_entry(GridRay g, vec3 d, vec3 cell) {
+    float t = -GRID_INFINITY;
+    for (int i = 0; i < 3; i++) {
+        if (d[i] != 0.0) t = max(t, g.t_next[i] - cell[i] / abs(d[i]));
+    }
+    return t;
+}
+
+// A world top cell's large list: large triangles, and instances (INSTANCE_REFERENCE),
+// each walked over the ray's part inside the cell, (from, tmax]: the cells before it
+// that list an instance too have walked it up to here.
+bool intersect_large_list(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, uint first, uint count, float from,
+                          float tmax, inout float best_t, inout uint best_tri, inout vec2 best_uv) {
     for (uint k = first; k < first + count; k++) {
         uint ref = reference(k);
         if ((ref & INSTANCE_REFERENCE) != 0u) {
-            if (trace_instance(ref & ~INSTANCE_REFERENCE, o, d, tmin, tmax, any_hit, best_t, best_tri, best_uv)
+            if (trace_instance(ref & ~INSTANCE_REFERENCE, o, d, tmin, from, tmax, any_hit, best_t, best_tri, best_uv)
                 && any_hit) return true;
             continue;
         }
@@ -350,8 +381,12 @@ bool grid_intersect_cell(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, G
                          inout float best_t, inout uint best_tri, inout vec2 best_uv) {
     uvec4 top = texelFetch(u_grid_cells, g.cell, 0);
     float top_exit = cell_exit(g);
-    if (intersect_large_list(o, d, r, tmin, any_hit, top.z, top.w, min(top_exit, g.t_end), best_t, best_tri, best_uv))
-        return true;
+    // A margin of float32 steps below the entry: the walk before ended where the DDA's
+    // sum said, which this difference recomputes only to rounding.
+    float entry = cell_entry(g, d, u_grid_cell);
+    float from = entry - 8.0 * GRID_EPSILON * max(abs(entry), abs(top_exit));
+    if (intersect_large_list(o, d, r, tmin, any_hit, top.z, top.w, from, min(top_exit, g.t_end),
+                             best_t, best_tri, best_uv)) return true;
     if (top.y != 0u) {
         vec3 leaf_lo = texelFetch(u_grid_leaf_lo, g.cell, 0).xyz;
         vec3 leaf_cell = texelFetch(u_grid_leaf_size, g.cell, 0).xyz;

@@ -20,8 +20,8 @@ vec3 unit_or_zero(vec3 n) {
     return len2 > 0.0 ? n * inversesqrt(len2) : vec3(0.0);
 }
 
-vec3 normal_to_view(vec4 to_object[3], vec3 n) {
-    return unit_or_zero(to_object[0].xyz * n.x + to_object[1].xyz * n.y + to_object[2].xyz * n.z);
+vec3 normal_to_view(vec3 inverse_linear[3], vec3 n) {
+    return unit_or_zero(inverse_linear[0] * n.x + inverse_linear[1] * n.y + inverse_linear[2] * n.z);
 }
 
 Surface hit_surface(uint tri, uint instance, vec2 uv, vec3 d, out bool front) {
@@ -31,9 +31,9 @@ Surface hit_surface(uint tri, uint instance, vec2 uv, vec3 d, out bool front) {
     if (instance != NO_INSTANCE) {
         Instance inst = load_instance(instance);
         v0 = affine_point(inst.to_view, v0); v1 = affine_point(inst.to_view, v1); v2 = affine_point(inst.to_view, v2);
-        n0 = normal_to_view(inst.to_object, n0);
-        n1 = normal_to_view(inst.to_object, n1);
-        n2 = normal_to_view(inst.to_object, n2);
+        n0 = normal_to_view(inst.inverse_linear, n0);
+        n1 = normal_to_view(inst.inverse_linear, n1);
+        n2 = normal_to_view(inst.inverse_linear, n2);
         offset_cutoff = inst.offset_cutoff;
         if ((inst.flags & INSTANCE_MIRRORED) != 0u) {
             vec3 v = v1; v1 = v2; v2 = v;

@@ -24,6 +24,7 @@
 #include "raytrace/grid.glsl"
 #include "raytrace/surfaces.glsl"
 #include "raytrace/hit.glsl"
+#include "raytrace/camera_ray.glsl"
 #include "raytrace/lights.glsl"
 
 uniform sampler2D u_previous;
@@ -31,7 +32,6 @@ uniform sampler2D u_instance_shading;  // 2 texels per scene instance: albedo.rg
 uniform int u_first_sample;
 uniform int u_samples;
 uniform uint u_seed;
-uniform vec2 u_clip;
 uniform vec3 u_world;
 uniform int u_max_depth;
 
@@ -40,7 +40,7 @@ out vec4 out_sum;
 // The scene's instance a hit belongs to: an instance's record names it; a flattened
 // triangle carries it in v2.w (exact as a float below 2^24 instances).
 uint scene_instance(uint tri, uint instance) {
-    return instance != NO_INSTANCE ? instance_texel(instance, 6).w : uint(triangle_texel(tri, 2).w);
+    return instance != NO_INSTANCE ? instance_meta(instance).w : uint(triangle_texel(tri, 2).w);
 }
 
 vec4 shading_texel(uint owner, int k) {
@@ -104,13 +104,11 @@ vec3 shade(Surface s, uint owner, ivec2 texel, int sample_index) {
 void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);
     vec4 sum = texelFetch(u_previous, texel, 0);
-    // The camera ray, as raytrace/surfaces.frag: planar depth = t for both projections.
-    vec3 plane = view_position(gl_FragCoord.xy, 1.0);
-    vec3 o0 = u_orthographic ? vec3(plane.xy, 0.0) : vec3(0.0);
-    vec3 d0 = u_orthographic ? vec3(0.0, 0.0, -1.0) : plane;
+    vec3 o0, d0; float tmin0, tmax0;
+    camera_ray(o0, d0, tmin0, tmax0);
     float t0; uint tri0; vec2 uv0;
     grid_ray_mask = RAY_VISIBLE_CAMERA;
-    if (!grid_trace(o0, d0, u_clip.x, u_clip.y, false, t0, tri0, uv0)) { out_sum = sum; return; }
+    if (!grid_trace(o0, d0, tmin0, tmax0, false, t0, tri0, uv0)) { out_sum = sum; return; }
     vec3 dir0 = normalize(d0);
     bool front0;
     uint owner0 = scene_instance(tri0, grid_hit_instance);

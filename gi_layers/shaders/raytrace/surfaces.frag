@@ -8,8 +8,8 @@
 #include "raytrace/grid.glsl"
 #include "raytrace/surfaces.glsl"
 #include "raytrace/hit.glsl"
+#include "raytrace/camera_ray.glsl"
 
-uniform vec2 u_clip;  // clip start and end, planar distances
 
 layout(location = 0) out vec4 out_position;
 layout(location = 1) out vec4 out_normal;
@@ -17,14 +17,12 @@ layout(location = 2) out vec4 out_geometric;
 layout(location = 3) out vec4 out_lift;
 
 void main() {
-    // Planar depth = t for both projections: direction (x, y, -1) or (0, 0, -1).
-    vec3 plane = view_position(gl_FragCoord.xy, 1.0);
-    vec3 o = u_orthographic ? vec3(plane.xy, 0.0) : vec3(0.0);
-    vec3 d = u_orthographic ? vec3(0.0, 0.0, -1.0) : plane;
+    vec3 o, d; float tmin, tmax;
+    camera_ray(o, d, tmin, tmax);
     float t; uint tri; vec2 uv;
     out_position = vec4(0.0); out_normal = vec4(0.0); out_geometric = vec4(0.0); out_lift = vec4(0.0);
     grid_ray_mask = RAY_VISIBLE_CAMERA;
-    if (!grid_trace(o, d, u_clip.x, u_clip.y, false, t, tri, uv)) return;
+    if (!grid_trace(o, d, tmin, tmax, false, t, tri, uv)) return;
     bool front;
     Surface s = hit_surface(tri, grid_hit_instance, uv, d, front);
     out_position = vec4(s.p, 1.0);
