@@ -236,3 +236,32 @@ def test_a_long_thin_mesh_keeps_its_grid_of_1024_cells():
             textures.release()
     assert hits.hit.all() and (hits.instance == 0).all()
     np.testing.assert_allclose(hits.t, 10.0, rtol=1e-6)
+
+
+def test_a_traced_gbuffer_equals_the_rasterised_one(monkeypatch):
+    # Above a number of instanced triangles per pixel the G-buffer is traced rather than
+    # rasterised: the same depth and shading normals at the same pixel centres, but for
+    # the rare pixel whose centre lies on a silhouette edge, where the two may choose
+    # either side.
+    from gi_layers.core.passes import traced_gbuffer
+
+    rng = np.random.default_rng(8)
+    base = field_scene(rng)
+    camera = Camera(resolution=(96, 72), lens_mm=35.0, sensor_width=36.0, clip_start=0.01, clip_end=1000.0,
+                    camera_to_world=np.eye(4))
+    scene = SceneArrays(camera, base.meshes, base.instance_mesh, base.instance_to_camera)
+    settings = {"grid.instancing": "on"}
+    rasterised = render_layers(scene, ["depth", "normal"], settings)
+    assert "gbuffer" not in rasterised.report["scene"]
+    monkeypatch.setattr(traced_gbuffer, "TRACED_TRIANGLES_PER_PIXEL", 1)
+    traced = render_layers(scene, ["depth", "normal", "ao_rt"], {**settings, "ao_rt.samples": 2})
+    assert traced.report["scene"]["gbuffer"]["method"] == "traced"
+    assert traced.report["scene"]["grid"]["instances"] == 32
+    depth_r, depth_t = rasterised.layers["depth"][..., 0], traced.layers["depth"][..., 0]
+    covered = depth_r < 1e9
+    assert 0.3 < covered.mean() < 0.99
+    same_side = np.abs(depth_t - depth_r) <= 1e-4 * depth_r
+    assert same_side.mean() > 0.99
+    n_r, n_t = rasterised.layers["normal"], traced.layers["normal"]
+    agree = (np.abs(n_r - n_t).max(axis=-1) < 1e-3) | ~covered
+    assert (agree | ~same_side).all() and agree.mean() > 0.98

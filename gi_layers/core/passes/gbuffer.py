@@ -78,6 +78,12 @@ class GBufferPass(Pass):
         camera = scene.camera
         window = camera.window()
         size = (window.width, window.height)
+        # Imported here: the traced G-buffer builds on the ray-traced passes, which
+        # build on this module.
+        from . import traced_gbuffer
+
+        if traced_gbuffer.trace_if_worth_it(frame, size):
+            return
         zbuffer = frame.gpu.own(ctx.depth_texture(size))
         gbuffer = frame.resources["gbuffer"] = GBuffer.create(frame.gpu, size, zbuffer)
 

@@ -122,6 +122,9 @@ class GridPass(Pass):
     Settings = GridSettings
 
     def run(self, frame: Frame) -> None:
+        if "scene_grid" in frame.resources:  # the traced G-buffer's, over the whole scene
+            frame.resources["grid"] = frame.resources["scene_grid"]
+            return
         settings = self.settings(frame)
         visible = visible_box(frame)
         box = None

@@ -104,11 +104,11 @@ vec3 shade(Surface s, uint owner, ivec2 texel, int sample_index) {
 void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);
     vec4 sum = texelFetch(u_previous, texel, 0);
-    vec3 o0, d0; float tmin0, tmax0;
-    camera_ray(o0, d0, tmin0, tmax0);
+    vec3 o0, d0;
+    camera_ray(o0, d0);
     float t0; uint tri0; vec2 uv0;
     grid_ray_mask = RAY_VISIBLE_CAMERA;
-    if (!grid_trace(o0, d0, tmin0, tmax0, false, t0, tri0, uv0)) { out_sum = sum; return; }
+    if (!grid_trace(o0, d0, camera_ray_start(), u_clip.y, false, t0, tri0, uv0)) { out_sum = sum; return; }
     vec3 dir0 = normalize(d0);
     bool front0;
     uint owner0 = scene_instance(tri0, grid_hit_instance);

@@ -17,12 +17,12 @@ layout(location = 2) out vec4 out_geometric;
 layout(location = 3) out vec4 out_lift;
 
 void main() {
-    vec3 o, d; float tmin, tmax;
-    camera_ray(o, d, tmin, tmax);
+    vec3 o, d;
+    camera_ray(o, d);
     float t; uint tri; vec2 uv;
     out_position = vec4(0.0); out_normal = vec4(0.0); out_geometric = vec4(0.0); out_lift = vec4(0.0);
     grid_ray_mask = RAY_VISIBLE_CAMERA;
-    if (!grid_trace(o, d, tmin, tmax, false, t, tri, uv)) return;
+    if (!grid_trace(o, d, camera_ray_start(), u_clip.y, false, t, tri, uv)) return;
     bool front;
     Surface s = hit_surface(tri, grid_hit_instance, uv, d, front);
     out_position = vec4(s.p, 1.0);

@@ -1,0 +1,28 @@
+#version 410 core
+// The G-buffer by ray tracing (passes/traced_gbuffer.py says when): camera rays through
+// the pixel centres, each hit set up as Cycles sets one up (raytrace/hit.glsl), writing
+// what common/gbuffer.frag writes: the shading normal as Cycles sees it (flipped
+// towards the viewer on a back face) and planar depth, 0 where nothing is hit.
+
+#include "common/view.glsl"
+#include "common/terminator.glsl"
+#include "raytrace/grid.glsl"
+#include "raytrace/surfaces.glsl"
+#include "raytrace/hit.glsl"
+#include "raytrace/camera_ray.glsl"
+
+layout(location = 0) out vec4 out_normal;  // xyz: unit view-space shading normal; w: 1 = covered
+layout(location = 1) out float out_depth;  // planar view depth (distance along -Z), > 0
+
+void main() {
+    vec3 o, d;
+    camera_ray(o, d);
+    out_normal = vec4(0.0); out_depth = 0.0;
+    grid_ray_mask = RAY_VISIBLE_CAMERA;
+    float t; uint tri; vec2 uv;
+    if (!grid_trace(o, d, u_clip.x, u_clip.y, false, t, tri, uv)) return;
+    bool front;
+    Surface s = hit_surface(tri, grid_hit_instance, uv, d, front);
+    out_normal = vec4(s.n, 1.0);
+    out_depth = t;  // the direction's length makes t planar depth for both projections
+}
