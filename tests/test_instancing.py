@@ -250,11 +250,13 @@ def test_a_traced_gbuffer_equals_the_rasterised_one(monkeypatch):
     camera = Camera(resolution=(96, 72), lens_mm=35.0, sensor_width=36.0, clip_start=0.01, clip_end=1000.0,
                     camera_to_world=np.eye(4))
     scene = SceneArrays(camera, base.meshes, base.instance_mesh, base.instance_to_camera)
-    settings = {"grid.instancing": "on"}
-    rasterised = render_layers(scene, ["depth", "normal"], settings)
+    layers = ["depth", "normal", "ao_rt"]
+    settings = {"grid.instancing": "on", "ao_rt.samples": 4, "ao_rt.denoise": "off", "ao_distance": 1.0}
+    rasterised = render_layers(scene, layers, settings)
     assert "gbuffer" not in rasterised.report["scene"]
     monkeypatch.setattr(traced_gbuffer, "TRACED_TRIANGLES_PER_PIXEL", 1)
-    traced = render_layers(scene, ["depth", "normal", "ao_rt"], {**settings, "ao_rt.samples": 2})
+    traced = render_layers(scene, layers, settings)
+    assert traced.report["scene"]["surfaces"] == "from the traced G-buffer"  # not traced again
     assert traced.report["scene"]["gbuffer"]["method"] == "traced"
     assert traced.report["scene"]["grid"]["instances"] == 32
     depth_r, depth_t = rasterised.layers["depth"][..., 0], traced.layers["depth"][..., 0]
@@ -265,3 +267,6 @@ def test_a_traced_gbuffer_equals_the_rasterised_one(monkeypatch):
     n_r, n_t = rasterised.layers["normal"], traced.layers["normal"]
     agree = (np.abs(n_r - n_t).max(axis=-1) < 1e-3) | ~covered
     assert (agree | ~same_side).all() and agree.mean() > 0.98
+    # The AO rays leave from the traced G-buffer's own surface samples: the same rays.
+    ao_differ = np.abs(traced.layers["ao_rt"] - rasterised.layers["ao_rt"])[..., 0] > 1e-4
+    assert ao_differ.mean() < 0.01

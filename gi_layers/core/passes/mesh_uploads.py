@@ -17,7 +17,7 @@ class MeshUpload:
 
     def __init__(self, ctx, mesh):
         self.source = (mesh.vertex_positions, mesh.corner_vertices, mesh.corner_normals, mesh.triangles)
-        self.positions = position_texture(ctx, mesh.vertex_positions)
+        self.positions = position_texture(mesh.vertex_positions)
         self.corner_vertices = ctx.buffer(mesh.corner_vertices)
         self.corner_normals = ctx.buffer(mesh.corner_normals)
         self.triangles = ctx.buffer(mesh.triangles)
@@ -78,13 +78,11 @@ UPLOADS = MeshUploads()
 POSITION_TEXTURE_WIDTH = 4096  # texels per row; 16384 rows reach 67M vertices
 
 
-def position_texture(ctx, positions: np.ndarray):
+def position_texture(positions: np.ndarray):
     """Vertex positions as an RGB32F texture, row-major, padded to whole rows."""
     count = max(1, positions.shape[0])
     width = min(count, POSITION_TEXTURE_WIDTH)
     rows = -(-count // width)
     data = np.zeros((rows * width, 3), dtype=np.float32)
     data[: positions.shape[0]] = positions
-    tex = ctx.texture((width, rows), 3, data.tobytes(), dtype="f4")
-    tex.filter = (ctx.NEAREST, ctx.NEAREST)
-    return tex
+    return gl.data_texture((width, rows), 3, data.tobytes())

@@ -145,6 +145,10 @@ class SurfacesPass(Pass):
     makes = ("surfaces",)
 
     def run(self, frame: Frame) -> None:
+        if "traced_surfaces" in frame.resources:  # the traced G-buffer hit them already
+            frame.resources["surfaces"] = frame.resources["traced_surfaces"]
+            frame.notes["surfaces"] = "from the traced G-buffer"
+            return
         camera = frame.scene.camera
         size = frame.resources["gbuffer"].size
         grid = frame.resources["grid"]

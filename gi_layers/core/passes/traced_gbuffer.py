@@ -8,14 +8,16 @@ keeps the rock once costs about a second. So when the meshes the grid keeps in o
 space (``raytrace/instances.py``) would have the rasteriser draw more than
 ``TRACED_TRIANGLES_PER_PIXEL`` triangles per pixel, the G-buffer is traced instead
 (``raytrace/gbuffer.frag``): the same planar depth and Cycles' shading normal at the
-same pixel centres. No visible points are known yet, so the grid built here spans the
-whole scene; the grid pass takes it over rather than build another.
+same pixel centres, and with them the surface samples the ray-traced layers start
+from. No visible points are known yet, so the grid built here spans the whole scene;
+the grid and surfaces passes take over what it made rather than make it again.
 """
 
 from __future__ import annotations
 
 from .. import gl
 from ..graph import Frame
+from ..raytrace.ao import SurfaceSamples
 from ..raytrace.gpu import GridTextures
 from ..raytrace.instances import build_scene_grid, instanced_meshes
 from ..scene import VISIBLE_CAMERA
@@ -55,13 +57,16 @@ def trace_if_worth_it(frame: Frame, size: tuple[int, int]) -> bool:
 
 def trace_gbuffer(frame: Frame, gbuffer: GBuffer) -> None:
     """Fill ``gbuffer`` by camera rays through a grid over the whole scene, which is left
-    in ``frame.resources["scene_grid"]`` for the grid pass."""
+    in ``frame.resources["scene_grid"]`` for the grid pass, as the surfaces they hit are
+    in ``frame.resources["traced_surfaces"]`` for the surfaces pass."""
     settings = GridPass.settings(frame)
     grid, instances = build_scene_grid(frame.scene, None, settings.density, settings.memory_mb, settings.instancing)
     frame.notes["grid"] = {**grid.statistics(), **instances.statistics()}
     textures = frame.resources["scene_grid"] = frame.gpu.own(
         GridTextures.upload(grid, with_normals=True, instances=instances))
     camera = frame.scene.camera
-    gl.fullscreen("raytrace/gbuffer.frag", gbuffer.fbo, textures.textures(),
+    surfaces = frame.resources["traced_surfaces"] = SurfaceSamples.create(frame.gpu, gbuffer.size)
+    both = frame.gpu.framebuffer([gbuffer.normal, gbuffer.depth, *surfaces.textures.values()])
+    gl.fullscreen("raytrace/gbuffer.frag", both, textures.textures(),
                   {**textures.uniforms(), **camera_uniforms(frame, gbuffer.size),
                    "u_clip": (float(camera.clip_start), float(camera.clip_end))})
