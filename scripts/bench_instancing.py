@@ -30,6 +30,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from bench_raytrace import sphere  # noqa: E402
 from gi_layers.core import gl  # noqa: E402
 from gi_layers.core.camera import Camera  # noqa: E402
 from gi_layers.core.raytrace.gpu import GridTextures, trace_rays  # noqa: E402
@@ -42,16 +43,12 @@ SPACING = 6.0  # rock radius 1: a rock per 6 x 6 units of ground
 
 
 def rock(triangles: int) -> np.ndarray:
-    """A unit sphere of 8 * 4^k >= ``triangles`` triangles (an octahedron subdivided),
-    its radius bumped by a few low-frequency waves so no two views are alike."""
-    e = np.eye(3)
-    tris = np.array([[sx * e[0], sy * e[1], sz * e[2]][:: 1 if sx * sy * sz > 0 else -1]
-                     for sx in (1, -1) for sy in (1, -1) for sz in (1, -1)], np.float64)
-    while tris.shape[0] < triangles:
-        a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
-        ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
-        tris = np.concatenate([np.stack(t, 1) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
-    unit = tris / np.linalg.norm(tris, axis=-1, keepdims=True)
+    """A unit sphere of 8 * 4^k >= ``triangles`` triangles (bench_raytrace's subdivided
+    octahedron), its radius bumped by a few low-frequency waves so no two views are alike."""
+    subdivisions = 0
+    while 8 * 4**subdivisions < triangles:
+        subdivisions += 1
+    unit = sphere(subdivisions)
     bump = 1.0 + 0.08 * np.sin(5 * unit[..., 0]) * np.cos(4 * unit[..., 1]) + 0.04 * np.sin(9 * unit[..., 2])
     return unit * bump[..., None]
 

@@ -39,6 +39,19 @@ class MeshArrays:
     def triangle_count(self) -> int:
         return int(self.triangles.shape[0])
 
+    @property
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """The arrays that define the mesh's geometry: what a cache of anything made from
+        them keeps, to tell a later, equal mesh (``same_arrays``) from a changed one."""
+        return (self.vertex_positions, self.corner_vertices, self.corner_normals, self.triangles)
+
+
+def same_arrays(kept: tuple[np.ndarray, ...], mesh: MeshArrays) -> bool:
+    """True when ``mesh``'s arrays equal those ``kept`` from an earlier mesh: each
+    extraction makes new arrays, so equal content, not identity, is what matters."""
+    return all(a is b or (a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b))
+               for a, b in zip(kept, mesh.arrays, strict=True))
+
 
 ZERO_AREA_CHUNK = 1 << 15  # triangles per step: its temporaries stay in the CPU cache
 

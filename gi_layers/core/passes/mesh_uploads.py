@@ -6,17 +6,14 @@ from __future__ import annotations
 import numpy as np
 
 from .. import gl
-
-
-def _same(a: np.ndarray, b: np.ndarray) -> bool:
-    return a is b or (a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b))
+from ..scene import same_arrays
 
 
 class MeshUpload:
     """One mesh's arrays on the GPU, with the arrays they were made from."""
 
     def __init__(self, ctx, mesh):
-        self.source = (mesh.vertex_positions, mesh.corner_vertices, mesh.corner_normals, mesh.triangles)
+        self.source = mesh.arrays
         self.positions = position_texture(mesh.vertex_positions)
         self.corner_vertices = ctx.buffer(mesh.corner_vertices)
         self.corner_normals = ctx.buffer(mesh.corner_normals)
@@ -24,8 +21,7 @@ class MeshUpload:
         self.reused = False
 
     def holds(self, mesh) -> bool:
-        return all(_same(a, b) for a, b in zip(self.source, (mesh.vertex_positions, mesh.corner_vertices,
-                                                            mesh.corner_normals, mesh.triangles), strict=True))
+        return same_arrays(self.source, mesh)
 
     def release(self) -> None:
         for obj in (self.positions, self.corner_vertices, self.corner_normals, self.triangles):

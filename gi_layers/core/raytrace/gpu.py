@@ -28,7 +28,6 @@ from .staged import trace_staged
 @dataclass
 class GridTextures:
     grid: Grid
-    instances: Instances
     cells: object
     leaf_lo: object
     leaf_size: object
@@ -80,8 +79,7 @@ class GridTextures:
         records = gl.row_texture(instance_records(instances), INSTANCE_ROW_BITS, "u4")
         headers = gl.row_texture(packed.mesh_headers, MESH_ROW_BITS, "u4")
         mesh_cells = gl.row_texture(packed.mesh_cells, MESH_ROW_BITS, "u4")
-        return cls(grid, instances, cells, leaf_lo, leaf_size, leaves, refs, vertices, normals, records, headers,
-                   mesh_cells)
+        return cls(grid, cells, leaf_lo, leaf_size, leaves, refs, vertices, normals, records, headers, mesh_cells)
 
     def textures(self) -> dict:
         named = {"u_grid_cells": self.cells, "u_grid_leaf_lo": self.leaf_lo, "u_grid_leaf_size": self.leaf_size,
@@ -171,7 +169,7 @@ class _Packed:
         self.references = self.references.astype(np.uint32)
         cell_base = np.cumsum([0] + [int(np.prod(g.dims)) for g in instances.meshes])
         headers = np.zeros((max(1, len(instances.meshes)), MESH_TEXELS, 4), np.uint32)
-        cells = [np.zeros((1, MESH_CELL_TEXELS, 4), np.uint32)]
+        cells = []
         for k, g in enumerate(instances.meshes):
             headers[k, 0] = [*_bits(g.lo), cell_base[k]]
             headers[k, 1] = [*_bits(g.cell_size), _packed_dims(np.array(g.dims) - 1)]  # up to 1024 per axis
@@ -181,7 +179,7 @@ class _Packed:
             per_cell[:, 2, :3] = _bits(g.leaf_size.reshape(-1, 3))
             cells.append(per_cell)
         self.mesh_headers = headers
-        self.mesh_cells = np.concatenate(cells[1:] if len(cells) > 1 else cells)
+        self.mesh_cells = np.concatenate(cells) if cells else np.zeros((1, MESH_CELL_TEXELS, 4), np.uint32)
 
     def vertex_texels(self) -> np.ndarray:
         """(T, 3, 4) float32: corners; v0.w the terminator cutoff, v1.w the VISIBLE_*

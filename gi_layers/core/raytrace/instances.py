@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..gpu_layout import INSTANCE_TEXELS
-from ..scene import VISIBLE_ALL, SceneArrays
+from ..scene import VISIBLE_ALL, SceneArrays, same_arrays
 from . import grid as grid_build
 from .triangles import DEFAULT_TERMINATOR_OFFSET, Triangles, determinants, flatten, instance_boxes, placed_instances
 
@@ -46,7 +46,6 @@ class Instances:
     """The instanced meshes' object-space grids and the instances that place them."""
 
     meshes: list[grid_build.Grid]  # one object-space grid per instanced mesh
-    scene_mesh: np.ndarray  # (M,) int32: the scene's mesh each grid is of
     mesh: np.ndarray  # (K,) int32 into meshes
     to_view: np.ndarray  # (K, 4, 4) float64 object space -> view space
     scene_index: np.ndarray  # (K,) int32: the scene's instance
@@ -75,8 +74,8 @@ class Instances:
 
     @classmethod
     def none(cls) -> "Instances":
-        return cls([], np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros((0, 4, 4)), np.zeros(0, np.int32),
-                   np.zeros(0, np.uint32), np.zeros(0, np.float32), np.zeros((0, 2, 3)))
+        return cls([], np.zeros(0, np.int32), np.zeros((0, 4, 4)), np.zeros(0, np.int32), np.zeros(0, np.uint32),
+                   np.zeros(0, np.float32), np.zeros((0, 2, 3)))
 
 
 def object_space_triangles(mesh) -> Triangles:
@@ -99,28 +98,20 @@ class MeshGridCache:
     def __init__(self):
         self._grids: dict[str, tuple] = {}
 
-    @staticmethod
-    def _arrays(mesh) -> tuple:
-        return (mesh.vertex_positions, mesh.corner_vertices, mesh.corner_normals, mesh.triangles)
-
     def get(self, mesh, density: float, memory_limit_mb: float) -> tuple[grid_build.Grid, bool]:
         """The mesh's grid and whether it was reused."""
         kept = self._grids.get(mesh.name)
         if kept is not None:
             arrays, kept_density, grid = kept
-            if kept_density == density and all(a.shape == b.shape and np.array_equal(a, b)
-                                               for a, b in zip(arrays, self._arrays(mesh), strict=True)):
+            if kept_density == density and same_arrays(arrays, mesh):
                 return grid, True
         grid = grid_build.build(object_space_triangles(mesh), density, memory_limit_mb)
-        self._grids[mesh.name] = (self._arrays(mesh), density, grid)
+        self._grids[mesh.name] = (mesh.arrays, density, grid)
         return grid, False
 
     def keep_only(self, names) -> None:
         for name in set(self._grids) - set(names):
             del self._grids[name]
-
-    def clear(self) -> None:
-        self._grids.clear()
 
 
 MESH_GRIDS = MeshGridCache()
@@ -155,14 +146,13 @@ def build_scene_grid(scene: SceneArrays, box=None, density: float = grid_build.D
     reused = 0
     used = 0  # bytes of the GPU budget the mesh grids and instance records take
     if kept:
-        mesh_grids, scene_mesh, parts = [], [], []
+        mesh_grids, parts = [], []
         for slot, (index, placed) in enumerate(kept.items()):
             grid, was_kept = MESH_GRIDS.get(scene.meshes[index], density, memory_limit_mb - used / 2**20)
             used += grid.statistics()["gpu_bytes"] + placed.size * INSTANCE_BYTES_GPU
             _check_budget(used, memory_limit_mb, triangles.count)
             mesh_grids.append(grid)
             reused += was_kept
-            scene_mesh.append(index)
             parts.append((np.full(placed.size, slot, np.int32), placed))
         mesh = np.concatenate([p[0] for p in parts])
         placed = np.concatenate([p[1] for p in parts])
@@ -172,8 +162,8 @@ def build_scene_grid(scene: SceneArrays, box=None, density: float = grid_build.D
                       else scene.instance_visibility[placed])
         offsets = (np.full(placed.size, DEFAULT_TERMINATOR_OFFSET, np.float32)
                    if scene.instance_terminator_offset is None else scene.instance_terminator_offset[placed])
-        instances = Instances(mesh_grids, np.array(scene_mesh, np.int32), mesh, to_view, placed.astype(np.int32),
-                              visibility.astype(np.uint32), offsets.astype(np.float32), boxes, reused)
+        instances = Instances(mesh_grids, mesh, to_view, placed.astype(np.int32), visibility.astype(np.uint32),
+                              offsets.astype(np.float32), boxes, reused)
     MESH_GRIDS.keep_only(scene.meshes[i].name for i in kept)
     world = grid_build.build(triangles, density, memory_limit_mb - used / 2**20, box, instances.boxes)
     _check_budget(used + world.statistics()["gpu_bytes"], memory_limit_mb, triangles.count + instances.unique_triangles)

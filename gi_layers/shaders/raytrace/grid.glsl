@@ -241,19 +241,17 @@ bool walk_leaves(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, uvec4 top
     return false;
 }
 
-// An instance as the shaders read it (gpu.py's instance_records writes it), all from
-// its float64 camera-relative matrix, rounded once: inverse_linear, the rows of the
-// inverse of its linear part; t_high + t_low, its translation in two float32s; to_view,
-// the rows of the 3x4 object -> view map; flags, the VISIBLE_* bits, | INSTANCE_MIRRORED
-// when the map reverses orientation.
+// What shading a hit on an instance needs of it (gpu.py's instance_records writes the
+// record, all from its float64 camera-relative matrix, rounded once): inverse_linear,
+// the rows of the inverse of its linear part; to_view, the rows of the 3x4 object ->
+// view map; flags, the VISIBLE_* bits, | INSTANCE_MIRRORED when the map reverses
+// orientation. Texels 3 and 4 hold its translation in two float32s (to_object_space),
+// texel 8's x and w its mesh and scene instance (trace_instance, instance_meta).
 struct Instance {
     vec3 inverse_linear[3];
-    vec3 t_high, t_low;
     vec4 to_view[3];
-    uint mesh;
     uint flags;
     float offset_cutoff;
-    uint scene_index;
 };
 
 uvec4 instance_texel(uint k, int i) {
@@ -266,7 +264,8 @@ uvec4 instance_meta(uint k) {
 
 // The object-space ray: R^-1 ((o - t_high) - t_low). Both o and t lie far from the camera
 // when the instance does; their difference keeps its digits only when taken first.
-void to_object_space(uint k, vec3 o, vec3 d, out vec3 mo, out vec3 md, out vec3 inverse_linear[3]) {
+void to_object_space(uint k, vec3 o, vec3 d, out vec3 mo, out vec3 md) {
+    vec3 inverse_linear[3];
     for (int i = 0; i < 3; i++) inverse_linear[i] = uintBitsToFloat(instance_texel(k, i).xyz);
     vec3 local = (o - uintBitsToFloat(instance_texel(k, 3).xyz)) - uintBitsToFloat(instance_texel(k, 4).xyz);
     mo = vec3(dot(inverse_linear[0], local), dot(inverse_linear[1], local), dot(inverse_linear[2], local));
@@ -279,10 +278,8 @@ Instance load_instance(uint k) {
         inst.inverse_linear[i] = uintBitsToFloat(instance_texel(k, i).xyz);
         inst.to_view[i] = uintBitsToFloat(instance_texel(k, 5 + i));
     }
-    inst.t_high = uintBitsToFloat(instance_texel(k, 3).xyz);
-    inst.t_low = uintBitsToFloat(instance_texel(k, 4).xyz);
     uvec4 meta = instance_meta(k);
-    inst.mesh = meta.x; inst.flags = meta.y; inst.offset_cutoff = uintBitsToFloat(meta.z); inst.scene_index = meta.w;
+    inst.flags = meta.y; inst.offset_cutoff = uintBitsToFloat(meta.z);
     return inst;
 }
 
@@ -302,8 +299,8 @@ bool trace_instance(uint k, vec3 o, vec3 d, float tmin, float from, float tmax, 
                     inout float best_t, inout uint best_tri, inout vec2 best_uv) {
     uvec4 meta = instance_meta(k);
     if ((meta.y & grid_ray_mask & ~INSTANCE_MIRRORED) == 0u) return false;
-    vec3 mo, md, inverse_linear[3];
-    to_object_space(k, o, d, mo, md, inverse_linear);
+    vec3 mo, md;
+    to_object_space(k, o, d, mo, md);
     uvec4 h0 = texelFetch(u_meshes, row_texel(meta.x, MESH_ROW_BITS, MESH_TEXELS, 0), 0);
     uvec4 h1 = texelFetch(u_meshes, row_texel(meta.x, MESH_ROW_BITS, MESH_TEXELS, 1), 0);
     vec3 lo = uintBitsToFloat(h0.xyz), cell = uintBitsToFloat(h1.xyz);
@@ -352,14 +349,24 @@ float cell_entry(GridRay g, vec3 d, vec3 cell) {
     return t;
 }
 
+// Where an instance's walk starts in the current top cell: its entry, less a margin of
+// float32 steps (the walk in the cell before ended where the DDA's sum said, which this
+// difference recomputes only to rounding). The cells before it that list the instance
+// too have walked it up to here.
+float instance_walk_start(GridRay g, vec3 d) {
+    float entry = cell_entry(g, d, u_grid_cell);
+    return entry - 8.0 * GRID_EPSILON * max(abs(entry), abs(cell_exit(g)));
+}
+
 // A world top cell's large list: large triangles, and instances (INSTANCE_REFERENCE),
-// each walked over the ray's part inside the cell, (from, tmax]: the cells before it
-// that list an instance too have walked it up to here.
-bool intersect_large_list(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, uint first, uint count, float from,
+// each walked over the ray's part inside the cell, up to tmax.
+bool intersect_large_list(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, uint first, uint count, GridRay g,
                           float tmax, inout float best_t, inout uint best_tri, inout vec2 best_uv) {
+    float from = -GRID_INFINITY;  // set at the first instance: most lists hold triangles alone
     for (uint k = first; k < first + count; k++) {
         uint ref = reference(k);
         if ((ref & INSTANCE_REFERENCE) != 0u) {
+            if (from == -GRID_INFINITY) from = instance_walk_start(g, d);
             if (trace_instance(ref & ~INSTANCE_REFERENCE, o, d, tmin, from, tmax, any_hit, best_t, best_tri, best_uv)
                 && any_hit) return true;
             continue;
@@ -381,11 +388,7 @@ bool grid_intersect_cell(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, G
                          inout float best_t, inout uint best_tri, inout vec2 best_uv) {
     uvec4 top = texelFetch(u_grid_cells, g.cell, 0);
     float top_exit = cell_exit(g);
-    // A margin of float32 steps below the entry: the walk before ended where the DDA's
-    // sum said, which this difference recomputes only to rounding.
-    float entry = cell_entry(g, d, u_grid_cell);
-    float from = entry - 8.0 * GRID_EPSILON * max(abs(entry), abs(top_exit));
-    if (intersect_large_list(o, d, r, tmin, any_hit, top.z, top.w, from, min(top_exit, g.t_end),
+    if (intersect_large_list(o, d, r, tmin, any_hit, top.z, top.w, g, min(top_exit, g.t_end),
                              best_t, best_tri, best_uv)) return true;
     if (top.y != 0u) {
         vec3 leaf_lo = texelFetch(u_grid_leaf_lo, g.cell, 0).xyz;
