@@ -91,7 +91,7 @@ def main() -> int:
     from gilayers_dev import bake_scenes
     from gi_layers.core import gl
 
-    if not oidn.available():  # its probe is a render of its own: never inside a timing
+    if not oidn.available(oidn.NODE):  # its probe is a render of its own: never inside a timing
         raise SystemExit("this Blender's Denoise node does not denoise: the Cycles + OIDN peer cannot run")
     rows = []
     for scene_name in args.scenes.split(","):
@@ -104,7 +104,7 @@ def main() -> int:
         cycles_again, _, _ = bake.cycles_bake(name, size, args.samples, 0, seed=12)
         with_margin, _, with_margin_seconds = bake.cycles_bake(name, size, args.samples, 16, seed=11)
         started = time.perf_counter()
-        cycles_oidn = oidn.denoise(with_margin[..., None].astype(np.float32), hdr=True)[..., 0]
+        cycles_oidn = oidn.denoise(with_margin[..., None].astype(np.float32), hdr=True, via=oidn.NODE)[..., 0]
         oidn_seconds = time.perf_counter() - started
         builder()
         both = ref_mask & cycles_mask

@@ -127,6 +127,7 @@ def test_quality_denoising_runs_open_image_denoise():
     assert np.abs(result.layers["ao_rt"] - truth)[covered].mean() < 0.5 * np.abs(raw - truth)[covered].mean()
     assert np.all(result.layers["ao_rt"][~covered] == 0)  # background stays background
     assert result.report["scene"]["denoise"]["ao_rt"]["mode"] == "quality"
+    assert result.report["scene"]["denoise"]["ao_rt"]["via"] == "library"  # Blender's OIDN called directly
 
 
 def test_error_falls_with_samples():

@@ -313,7 +313,8 @@ def test_an_evaluation_copy_is_never_saved_and_goes_when_the_render_ends(registe
 
 def test_an_animation_render_denoises_its_layers_with_open_image_denoise(registered, tmp_path):
     """Render Animation with the RT method and the Quality denoiser: each frame's layer is
-    denoised by OIDN inside the render (whose datablocks may not be removed then) and
+    denoised by OIDN inside the render (the library called directly, which makes no
+    datablock; the node fallback's may not be removed then, tests/test_oidn.py) and
     nothing of it is left once the render ends."""
     scene, settings = _scene(tmp_path)
     settings.enabled, settings.ao_method, settings.denoise = True, "ao_rt", "QUALITY"
@@ -327,6 +328,7 @@ def test_an_animation_render_denoises_its_layers_with_open_image_denoise(registe
     for frame in (1, 2):
         report = json.loads((tmp_path / "gi" / f"Scene_ViewLayer_{frame:04d}.json").read_text())
         assert report["scene"]["denoise"]["ao_rt"]["mode"] == "quality", report.get("error")
+        assert report["scene"]["denoise"]["ao_rt"]["via"] == "library"  # OIDN called directly, in the render
         ao = output_files.read_channels(tmp_path / "gi" / f"Scene_ViewLayer_{frame:04d}.exr")["ViewLayer.AO_RT.V"]
         covered = ao > 0
         assert covered.any() and np.isfinite(ao).all()

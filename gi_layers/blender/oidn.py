@@ -1,10 +1,22 @@
-"""Intel Open Image Denoise, through the compositor's Denoise node.
+"""Intel Open Image Denoise, the library Blender ships: called directly, or through the
+compositor's Denoise node.
 
-Blender bundles OIDN but gives Python no call into it; its compositor's Denoise node is
-the way in. ``denoise`` builds a throwaway scene whose compositor is Image nodes (the
-inputs) -> Denoise -> the output (5.x: a node group's Group Output; 4.5: ``node_tree``'s
+``denoise`` runs OIDN one of two ways (``via``), with the same settings, and so the same
+result bit for bit (tests/test_oidn.py):
+
+- ``LIBRARY`` (``oidn_library``): the library Blender loaded, called through its C API.
+  The quality denoiser's way wherever the library is found: at 1920x1080 it saves the
+  node's scene, render and EXR round trip (README: "Denoising the ray-traced layers"),
+  and it touches no datablock, so nothing constrains it inside a render.
+- ``NODE``: the compositor's Denoise node, what a user wires in Blender. The bench's
+  Cycles + OIDN peers model that user with it, and it is the fallback where the library
+  is not found (a Blender with OIDN linked into its binary, or a platform whose layout
+  ``oidn_library`` does not know: only Linux is tested).
+
+The node path builds a throwaway scene whose compositor is Image nodes (the inputs) ->
+Denoise -> the output (5.x: a node group's Group Output; 4.5: ``node_tree``'s
 Composite), renders it with ``write_still`` into a float EXR and reads that back (the
-Viewer node never runs in the background). Why it is exact and cheap:
+Viewer node never runs in the background). Why it is exact:
 
 - The images are float and marked as data (Non-Color), so the Image nodes hand the
   compositor the values as they are; a float EXR holds the scene-linear result, which
@@ -13,13 +25,13 @@ Viewer node never runs in the background). Why it is exact and cheap:
 - The compositor has no Render Layers node, so Blender renders no geometry: the
   render engine is never called (measured in 4.5 and 5.3); the scene is empty anyway.
 
-Inside a render (a ``render_pre`` handler) nothing may be removed: removing any
-datablock there (a scene, an image, a node group) crashes Blender 5.3 when the render
-goes on with the sequencer off (measured; 4.5 survives). With ``inside_render`` the
-datablocks stay, marked, and the next call reuses them (one set however many frames),
-until ``remove_leftovers`` (for ``render_complete``/``render_cancel`` handlers) or a
-call outside a render removes them. Outside a render everything made is removed before
-``denoise`` returns or raises.
+Inside a render (a ``render_pre`` handler) the node path may remove nothing: removing
+any datablock there (a scene, an image, a node group) crashes Blender 5.3 when the
+render goes on with the sequencer off (measured; 4.5 survives). With ``inside_render``
+the datablocks stay, marked, and the next call reuses them (one set however many
+frames), until ``remove_leftovers`` (for ``render_complete``/``render_cancel`` handlers)
+or a node call outside a render removes them. Outside a render everything made is
+removed before ``denoise`` returns or raises.
 """
 
 from __future__ import annotations
@@ -33,10 +45,13 @@ import numpy as np
 
 from ..core import output_files
 from ..core.errors import GILayersError
+from . import oidn_library
 
+LIBRARY = "library"  # ``via``: the library called directly (``oidn_library``)
+NODE = "compositor node"  # ``via``: the compositor's Denoise node in a throwaway scene
 NAME = "GI Layers OIDN"
 MARK = "gi_layers_oidn"  # custom property naming each datablock's role, for reuse and removal
-_available: bool | None = None
+_node_available: bool | None = None
 _render_handlers = 0  # how many render handlers are running ``denoise`` now (see ``in_render``)
 
 
@@ -52,25 +67,38 @@ def in_render():
         _render_handlers -= 1
 
 
-def denoise(color, normal=None, albedo=None, hdr: bool = True, inside_render: bool | None = None) -> np.ndarray:
+def route() -> str:
+    """The way ``denoise`` takes by default: ``LIBRARY`` where this Blender's library is
+    found, else ``NODE``."""
+    return LIBRARY if oidn_library.path() is not None else NODE
+
+
+def denoise(color, normal=None, albedo=None, hdr: bool = True, inside_render: bool | None = None,
+            via: str | None = None) -> np.ndarray:
     """OIDN's denoising of ``color``, (H, W, C) float32 with C 1 or 3, row 0 at the top.
 
     ``normal`` (H, W, 3; world or view space) and ``albedo`` (H, W, 3) are optional
     guides: OIDN keeps edges where they have them. OIDN uses a normal only with an
-    albedo (a normal alone changes nothing, measured), so a normal without one gets a
-    white albedo where the normal is not zero (a surface; 0 on background), the right
-    one for AO-like layers (better than a coloured one, measured). Guides are taken as noise-free (the node's prefilter None; ours come
+    albedo (the node ignores a normal alone, measured; the library refuses it), so a
+    normal without one gets a white albedo where the normal is not zero (a surface; 0 on
+    background), the right one for AO-like layers (better than a coloured one,
+    measured). Guides are taken as noise-free (the node's prefilter None; ours come
     from rasterised passes), as OIDN's documentation advises for clean guides:
     Accurate, which denoises them first, is 3x slower for 1% less error, and Fast,
     which denoises them with the image, is worse (measured).
     ``hdr``: values are not limited to [0, 1]; OIDN's LDR mode is biased on sparse
     samples (a 0/1 image of mean 0.7 comes back near 1), so keep it for 1-spp data.
     ``inside_render``: called during a render (see the module; None: inside
-    ``in_render``). Returns the same shape and dtype (one channel: its RGB copy
-    denoised, R taken back).
+    ``in_render``); only the node path cares. ``via``: ``LIBRARY`` or ``NODE`` (None:
+    ``route()``). Returns the same shape and dtype (one channel: its RGB copy
+    denoised, R taken back; OIDN's channels of a grey image come back apart, by up to
+    0.15 at 1 spp, measured).
     """
     if inside_render is None:
         inside_render = _render_handlers > 0
+    via = via or route()
+    if via not in (LIBRARY, NODE):
+        raise GILayersError(f"denoise: via must be {LIBRARY!r} or {NODE!r}, got {via!r}")
     color = np.asarray(color)
     if color.ndim != 3 or color.shape[2] not in (1, 3):
         raise GILayersError(f"denoise: color must be (H, W, 1) or (H, W, 3), got shape {color.shape}")
@@ -79,26 +107,41 @@ def denoise(color, normal=None, albedo=None, hdr: bool = True, inside_render: bo
         if guide is not None and np.shape(guide) != color.shape[:2] + (3,):
             raise GILayersError(f"denoise: {name.lower()} must be {color.shape[:2] + (3,)} like color, "
                                 f"got shape {np.shape(guide)}")
-    if not available(inside_render):
+    if via == NODE and not available(NODE, inside_render):
         raise GILayersError(f"Blender {bpy.app.version_string} has no Open Image Denoise (its compositor's "
                             "Denoise node passes images through): use a blender.org build")
     if normal is not None and albedo is None:
         surface = np.any(np.asarray(normal) != 0, axis=-1, keepdims=True)
         guides["Albedo"] = np.repeat(surface.astype(np.float32), 3, axis=-1)
     rgb = np.broadcast_to(color, color.shape[:2] + (3,))
-    out = _run({"Image": rgb, **{k: v for k, v in guides.items() if v is not None}}, hdr, inside_render)
+    inputs = {"Image": rgb, **{k: v for k, v in guides.items() if v is not None}}
+    out = _library_run(inputs, hdr) if via == LIBRARY else _run(inputs, hdr, inside_render)
     return np.ascontiguousarray(out[..., :color.shape[2]], dtype=color.dtype)
 
 
-def available(inside_render: bool = False) -> bool:
-    """Whether this Blender's Denoise node denoises. A build without OIDN (or on a CPU
-    OIDN does not support) has the node pass its image through, so a tiny noisy image
-    is denoised once and compared; the answer is kept for the session."""
-    global _available
-    if _available is None:
+def available(via: str | None = None, inside_render: bool = False) -> bool:
+    """Whether OIDN denoises here, ``via`` one way (None: ``route()``'s). The library
+    denoises wherever it is found. A build without OIDN (or on a CPU OIDN does not
+    support) has the node pass its image through, so for the node a tiny noisy image is
+    denoised once and compared; the answer is kept for the session."""
+    global _node_available
+    if (via or route()) == LIBRARY:
+        return oidn_library.path() is not None
+    if _node_available is None:
         noisy = (np.random.default_rng(0).random((16, 16, 3)) < 0.5).astype(np.float32)
-        _available = not np.array_equal(_run({"Image": noisy}, True, inside_render), noisy)
-    return _available
+        _node_available = not np.array_equal(_run({"Image": noisy}, True, inside_render), noisy)
+    return _node_available
+
+
+def _library_run(inputs: dict[str, np.ndarray], hdr: bool) -> np.ndarray:
+    """``inputs`` (by Denoise input name, row 0 at the top) through the library, rows in
+    the order the node hands OIDN (Blender's, bottom up): the network is not symmetric
+    under a flip (flipped, 1-spp AO moves by 0.01 on average, up to 0.2-0.6, measured), and
+    in this order both ways give the same bits. Returns the (H, W, 3) float32 result."""
+    images = {name.lower(): np.ascontiguousarray(pixels[::-1], dtype=np.float32)
+              for name, pixels in inputs.items()}
+    images["color"] = images.pop("image")
+    return oidn_library.denoise(images, hdr)[::-1]
 
 
 def is_denoising_scene(scene) -> bool:

@@ -11,7 +11,7 @@ exactly the geometry the estimate was made on, on screen and in a UV layout alik
 edge stops (Schied et al. 2017): a spatial variance estimate, then ``iterations``
 levels of a 5x5 kernel whose holes double per level (``shaders/denoise/``).
 ``quality`` hands the layer to Intel Open Image Denoise, where the host provides it
-(Blender's compositor Denoise node: ``QUALITY_DENOISER``).
+(Blender's own library, else its compositor's Denoise node: ``QUALITY_DENOISER``).
 
 The filter is a weighted mean, so it is exact on constant signals (an unoccluded
 floor stays exactly 1) and adds bias only where the true signal curves within its
@@ -58,9 +58,10 @@ LUMINANCE_STOPS = (0.0, 0.0, 4.0)
 # mirror image of other objects) stop at luminance on every level.
 IMAGE_LUMINANCE_STOPS = (4.0,)
 
-# (image (H, W, C) float32, normal (H, W, 3) guide or None) -> denoised image; set by the
-# host that can run Open Image Denoise (the Blender side), None where none can.
-QUALITY_DENOISER: Callable[[np.ndarray, np.ndarray | None], np.ndarray] | None = None
+# (image (H, W, C) float32, normal (H, W, 3) guide or None) -> (denoised image, the way
+# it ran, for the report); set by the host that can run Open Image Denoise (the Blender
+# side), None where none can.
+QUALITY_DENOISER: Callable[[np.ndarray, np.ndarray | None], tuple[np.ndarray, str]] | None = None
 
 
 @dataclass(frozen=True)
@@ -165,8 +166,9 @@ def check_settings(passes, settings) -> None:
             require_quality(f"{p.name}.denoise")
 
 
-def quality(image: np.ndarray, normal: np.ndarray | None) -> np.ndarray:
-    """Open Image Denoise through the host (any row order, the same for both arrays)."""
+def quality(image: np.ndarray, normal: np.ndarray | None) -> tuple[np.ndarray, str]:
+    """Open Image Denoise through the host (any row order, the same for both arrays):
+    the denoised image and the way the host ran it."""
     require_quality("denoise")
     return QUALITY_DENOISER(image, normal)
 

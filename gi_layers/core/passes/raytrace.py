@@ -79,7 +79,8 @@ def denoised(frame: Frame, name: str, settings: denoise.DenoiseSettings, image: 
              limits: tuple[float, float], luminance_stops: tuple[float, ...] = denoise.LUMINANCE_STOPS) -> np.ndarray:
     """A ray-traced layer's (H, W, C) estimate in GL row order, denoised as its
     ``denoise`` setting asks, guided by the surfaces the camera rays hit, and clipped to
-    the layer's ``limits``; the report gets the mode and how far denoising moved the
+    the layer's ``limits``; the report gets the mode (with the fast denoiser's levels, or
+    the way the host ran the quality one: ``via``) and how far denoising moved the
     layer's mean (``denoise.mean_shift``, of the clipped layer)."""
     mode = settings.denoise
     notes = frame.notes.setdefault("denoise", {})
@@ -91,13 +92,14 @@ def denoised(frame: Frame, name: str, settings: denoise.DenoiseSettings, image: 
     if mode == "fast":
         out = denoise.atrous(image, surfaces.textures, denoise.camera_footprint(frame.scene.camera, surfaces.size),
                              settings.denoise_iterations, luminance_stops)
+        how = {"iterations": settings.denoise_iterations}
     else:
         normal = texture_rows(surfaces.textures["u_surface_normal"], 4)[..., :3]
-        out = denoise.quality(image, np.where(covered[..., None], normal, 0.0).astype(np.float32))
+        out, via = denoise.quality(image, np.where(covered[..., None], normal, 0.0).astype(np.float32))
+        how = {"via": via}
     raw = np.clip(image, *limits)
     out = np.where(covered[..., None], np.clip(out, *limits), raw).astype(np.float32)
-    notes[name] = {"mode": mode, **({"iterations": settings.denoise_iterations} if mode == "fast" else {}),
-                   "mean_shift": round(denoise.mean_shift(raw, out, covered), 6)}
+    notes[name] = {"mode": mode, **how, "mean_shift": round(denoise.mean_shift(raw, out, covered), 6)}
     return out
 
 
