@@ -15,8 +15,11 @@ a sweep of rays per pixel for ray-traced methods (``*_rt``), and Cycles' own AO 
   RMSE, the RMSE against the truth (the reference's own noise variance, measured from
   the difference of its two halves, subtracted: what lets peers near the reference's
   sample count be judged at all), the 99th percentile and the share off by > 0.1;
-* scaling (``--scaling``): time against pixels, samples and triangles (10k ... 4M),
-  with the fitted exponent, so a change in complexity shows as a change of slope.
+* scaling (``--scaling``, its axes chosen by ``--scaling-axes``): time against pixels,
+  samples and triangles (10k ... 4M), and against instances (a field of one rock as
+  collection instances, instances x triangles per rock) with the grids' GPU memory and
+  the process' resident set, each with the fitted exponent, so a change in complexity
+  shows as a change of slope (instances should cost next to nothing: an exponent near 0).
 
 Everything expensive is cached and the run resumes where it stopped: references in
 ``build/reference/``, Cycles peers and every measured row under
@@ -38,6 +41,7 @@ import math
 import os
 import platform
 import re
+import resource
 import statistics
 import sys
 import time
@@ -56,7 +60,7 @@ from gi_layers.core.passes import GRAPH
 from gi_layers.core.preview import write_png
 from gi_layers.core.render import render_layers
 
-from . import ROOT
+from . import ROOT, rock_field
 from .bench_report import PEERS, markdown, plot, publish
 from .compare import COVERED_BELOW, ao_errors, silhouettes, split_noise_mae
 from .figures import error_colors, labelled_grid
@@ -308,10 +312,10 @@ def oidn_peer(ao: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, float]:
     """Cycles' AO through Blender's Denoise node as a user would wire it: HDR, the
     Normal pass as normal guide and so a white albedo where a surface is (AO has no
     colour); returns the denoised AO and the node's time (measured, never cached)."""
-    if not oidn.available():  # its probe is a render of its own: not the node's time
+    if not oidn.available(oidn.NODE):  # its probe is a render of its own: not the node's time
         raise GILayersError("this Blender's Denoise node does not denoise: run with --no-oidn-peers")
     t0 = time.perf_counter()
-    out = oidn.denoise(ao[..., None].astype(np.float32), normal.astype(np.float32), hdr=True)
+    out = oidn.denoise(ao[..., None].astype(np.float32), normal.astype(np.float32), hdr=True, via=oidn.NODE)
     return out[..., 0], time.perf_counter() - t0
 
 
@@ -321,9 +325,10 @@ def oidn_peer(ao: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, float]:
 _warm: set[str] = set()
 
 
-def time_layer(arrays, layer: str, settings: dict, repeat: int) -> tuple[np.ndarray, dict]:
+def time_layer(arrays, layer: str, settings: dict, repeat: int) -> tuple[np.ndarray, dict, list[dict]]:
     """Render ``layer`` ``repeat`` times (after one untimed run per layer and process,
-    which compiles its shaders); returns the last image and the median timings."""
+    which compiles its shaders); returns the last image, the median timings and each
+    timed run's render report (what the scaling axes read the grid's statistics from)."""
     if layer not in _warm:
         render_layers(arrays, [layer], settings)
         _warm.add(layer)
@@ -333,7 +338,7 @@ def time_layer(arrays, layer: str, settings: dict, repeat: int) -> tuple[np.ndar
     frame = statistics.median(sum(p["seconds"] for p in r.report["passes"]) for r in runs)
     own = GRAPH.producer[layer].name
     return runs[-1].layers[layer][..., 0], {"frame_s": frame, "ao_s": per_pass[own], "passes_s": per_pass,
-                                           "runs": len(runs)}
+                                           "runs": len(runs)}, [r.report for r in runs]
 
 
 def error_image(ao: np.ndarray, ref: dict) -> np.ndarray:
@@ -385,7 +390,7 @@ def bench_source(source: Source, args, methods: list[str], progress: Progress, r
                 row = json.loads(cache.read_text())
                 ao = output_files.read_channels(image)["ViewLayer.AO.V"] if needs_image else None
             else:
-                ao, timing = time_layer(arrays, layer, settings, args.repeat)
+                ao, timing, _ = time_layer(arrays, layer, settings, args.repeat)
                 row = {"scene": source.name, "method": layer, "point": label, "settings": settings, **timing,
                        **ao_errors(ao, ref["ao"], ref["depth"], ref["noise"])}
                 with output_files.atomic_paths(cache, *([image] if needs_image else [])) as tmp:
@@ -449,49 +454,157 @@ def triangle_scene(triangles: int, resolution):
     return scene
 
 
-def bench_scaling(args, methods: list[str], first: Source, progress: Progress) -> list[dict]:
-    """Time against pixels (first scene), samples per pixel (first scene) and
-    triangles (a grid); each at the methods' default points unless that is the axis."""
+SCALING_AXES = ("pixels", "samples", "triangles", "instances")
+SCENE_AXES = ("pixels", "samples")  # the axes measured on the first scene
+PIXEL_FACTORS = (0.25, 0.5, 1.0)  # of the bench's width and height
+SAMPLE_COUNTS = (1, 2, 4, 8, 16, 32)
+
+
+def default_settings(methods: list[str], max_rays: int) -> dict[str, dict]:
+    """Each method's settings at its default point: what every axis but its own holds."""
+    return {m: dict(sweep(m, max_rays))[default_point(m, sweep(m, max_rays))] for m in methods}
+
+
+def sample_counts(layer: str) -> list[int]:
+    """The samples axis' counts ``layer`` accepts (none where it has no count parameter)."""
+    name = count_parameter(layer)
+    if name is None:
+        return []
+    param = GRAPH.producer[layer].parameters[name]
+    return [n for n in SAMPLE_COUNTS if (param.minimum is None or n >= param.minimum)
+            and (param.maximum is None or n <= param.maximum)]
+
+
+def scaling_steps(args, methods: list[str]) -> int:
+    """How many measurements ``bench_scaling`` makes (for the progress count)."""
+    per_axis = {"pixels": len(PIXEL_FACTORS) * len(methods), "samples": sum(len(sample_counts(m)) for m in methods),
+                "triangles": len(args.scaling_triangles) * len(methods),
+                "instances": len(args.scaling_instances) * len(args.scaling_instance_triangles) * len(methods)}
+    return sum(per_axis[a] for a in args.scaling_axes)
+
+
+def _timed_row(axis: str, method: str, x: int, timing: dict) -> dict:
+    """A scaling row's times: the frame, the method's own pass, the G-buffer and every
+    pass (where a frame's time went when its slope changes)."""
+    return {"axis": axis, "method": method, "x": x, "frame_s": timing["frame_s"], "ao_s": timing["ao_s"],
+            "gbuffer_s": timing["passes_s"].get("gbuffer", 0.0), "passes_s": timing["passes_s"]}
+
+
+def scaling_pixels(args, methods, defaults, first: Source, progress: Progress) -> list[dict]:
+    """The first scene at a quarter, half and the whole of the bench's size."""
     rows = []
-    defaults = {m: dict(sweep(m, args.max_rays))[default_point(m, sweep(m, args.max_rays))] for m in methods}
     w, h = args.resolution
     scene = first.load(args.resolution)
-    for factor in (0.25, 0.5, 1.0):
+    for factor in PIXEL_FACTORS:
         size = (max(1, round(w * factor)), max(1, round(h * factor)))
         scenes.set_resolution(scene, *size)
         arrays = extract(scene)
         for m in methods:
-            _, t = time_layer(arrays, m, defaults[m], args.repeat)
-            rows.append({"axis": "pixels", "method": m, "x": size[0] * size[1], "frame_s": t["frame_s"],
-                         "ao_s": t["ao_s"], "gbuffer_s": t["passes_s"].get("gbuffer", 0.0)})
+            _, t, _ = time_layer(arrays, m, defaults[m], args.repeat)
+            rows.append(_timed_row("pixels", m, size[0] * size[1], t))
             progress.step(f"scaling pixels {size[0]}x{size[1]} {m}", f"{t['ao_s'] * 1e3:.1f} ms")
-    scenes.set_resolution(scene, w, h)
-    arrays = extract(scene)
+    return rows
+
+
+def scaling_samples(args, methods, defaults, first: Source, progress: Progress) -> list[dict]:
+    """The first scene at the bench's size, each method at 1 ... 32 of its samples."""
+    rows = []
+    arrays = extract(first.load(args.resolution))
     for m in methods:
         name = count_parameter(m)
-        if name is None:
-            continue
-        param = GRAPH.producer[m].parameters[name]
-        for n in (1, 2, 4, 8, 16, 32):
-            if (param.minimum is not None and n < param.minimum) or (param.maximum is not None and n > param.maximum):
-                continue
-            _, t = time_layer(arrays, m, {**defaults[m], f"{m}.{name}": n}, args.repeat)
-            rows.append({"axis": f"samples ({name})", "method": m, "x": n, "frame_s": t["frame_s"], "ao_s": t["ao_s"],
-                         "gbuffer_s": t["passes_s"].get("gbuffer", 0.0)})
+        for n in sample_counts(m):
+            _, t, _ = time_layer(arrays, m, {**defaults[m], f"{m}.{name}": n}, args.repeat)
+            rows.append(_timed_row(f"samples ({name})", m, n, t))
             progress.step(f"scaling {name}={n} {m}", f"{t['ao_s'] * 1e3:.1f} ms")
+    return rows
+
+
+def scaling_triangles(args, methods, defaults, first: Source, progress: Progress) -> list[dict]:
+    """A displaced grid (``triangle_scene``) of each of ``--scaling-triangles``."""
+    rows = []
     for count in args.scaling_triangles:
         scene = triangle_scene(count, args.resolution)
         t0 = time.perf_counter()
         arrays = extract(scene)
         extraction = time.perf_counter() - t0
         for m in methods:
-            _, t = time_layer(arrays, m, defaults[m], args.repeat)
-            rows.append({"axis": "triangles", "method": m, "x": arrays.triangle_count, "frame_s": t["frame_s"],
-                         "ao_s": t["ao_s"], "gbuffer_s": t["passes_s"].get("gbuffer", 0.0),
-                         "extraction_s": extraction})
+            _, t, _ = time_layer(arrays, m, defaults[m], args.repeat)
+            rows.append({**_timed_row("triangles", m, arrays.triangle_count, t), "extraction_s": extraction})
             progress.step(f"scaling {arrays.triangle_count:,} triangles {m}",
                           f"G-buffer {t['passes_s'].get('gbuffer', 0) * 1e3:.1f} ms, extraction {extraction * 1e3:.0f} ms")
     return rows
+
+
+def process_memory_mb() -> dict:
+    """The process' resident set now and at its peak, in MB: ``VmRSS`` and ``VmHWM`` of
+    /proc/self/status, read together so the peak is never below now; where there is no
+    /proc, ``ru_maxrss`` for both. Now is what a configuration holds after its render
+    (the bpy scene, its arrays, the cached mesh grids, and what the allocator kept of
+    earlier ones); the peak only grows over a run, so with counts ascending it marks
+    the largest configuration so far."""
+    status = Path("/proc/self/status")
+    fields = {}
+    if status.exists():
+        fields = {k: int(v.split()[0]) / 2**10 for k, _, v in (x.partition(":") for x in status.read_text().splitlines())
+                  if k in ("VmRSS", "VmHWM")}  # KiB
+    if len(fields) < 2:
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        fields["VmRSS"] = fields["VmHWM"] = peak / 2**20 if sys.platform == "darwin" else peak / 2**10  # bytes / KiB
+    return {"rss_mb": round(fields["VmRSS"], 1), "peak_rss_mb": round(fields["VmHWM"], 1)}
+
+
+def grid_facts(reports: list[dict]) -> dict:
+    """What the timed runs' reports say of the ray-tracing grids: their GPU bytes (the
+    world grid's and the instanced meshes' grids and records; None where no grid was
+    built, a screen-space method's rasterised G-buffer), the mesh grids built and
+    reused over the runs (built once, then reused while the mesh is unchanged) and how
+    the G-buffer was made (rasterised, or traced when instances would swamp the
+    rasteriser)."""
+    grids = [r["scene"]["grid"] for r in reports if "grid" in r["scene"]]
+    last = reports[-1]["scene"]
+    gpu = (last["grid"]["gpu_bytes"] + last["grid"].get("instanced_gpu_bytes", 0)) if "grid" in last else None
+    return {"grid_gpu_mb": None if gpu is None else round(gpu / 2**20, 2),
+            "mesh_grids_built": sum(g.get("mesh_grids_built", 0) for g in grids) if grids else None,
+            "mesh_grids_reused": sum(g.get("mesh_grids_reused", 0) for g in grids) if grids else None,
+            "gbuffer_method": last.get("gbuffer", {}).get("method", "rasterised")}
+
+
+def scaling_instances(args, methods, defaults, first: Source, progress: Progress) -> list[dict]:
+    """A field of one rock placed as collection instances (``rock_field.build_field``),
+    instances x triangles per rock, at the bench's size: time, the grids' GPU memory and
+    the process' resident set, which should follow unique triangles and pixels, not
+    instances."""
+    rows = []
+    for triangles in args.scaling_instance_triangles:
+        for count in args.scaling_instances:
+            scene = rock_field.build_field(count, triangles, args.resolution)
+            t0 = time.perf_counter()
+            arrays = extract(scene)
+            extraction = time.perf_counter() - t0
+            unique = sum(mesh.triangle_count for mesh in arrays.meshes)
+            for m in methods:
+                _, t, reports = time_layer(arrays, m, defaults[m], args.repeat)
+                row = {**_timed_row("instances", m, count, t), "instances": count,
+                       "triangles_each": rock_field.rock_triangles(triangles), "unique_triangles": unique,
+                       "total_triangles": arrays.triangle_count, "extraction_s": extraction,
+                       **grid_facts(reports), **process_memory_mb()}
+                rows.append(row)
+                gpu = "no grid" if row["grid_gpu_mb"] is None else f"grids {row['grid_gpu_mb']:.1f} MB"
+                progress.step(f"scaling {count:,} instances x {row['triangles_each']:,} triangles {m}",
+                              f"frame {t['frame_s'] * 1e3:.1f} ms, {gpu}, RSS {row['rss_mb']:.0f} MB")
+    return rows
+
+
+SCALING = {"pixels": scaling_pixels, "samples": scaling_samples, "triangles": scaling_triangles,
+           "instances": scaling_instances}
+
+
+def bench_scaling(args, methods: list[str], first: Source | None, progress: Progress) -> list[dict]:
+    """Time against each of ``--scaling-axes``: pixels and samples per pixel (the first
+    scene), triangles (a grid) and instances (a field of one rock); each at the methods'
+    default points unless that is the axis."""
+    defaults = default_settings(methods, args.max_rays)
+    return [row for axis in args.scaling_axes for row in SCALING[axis](args, methods, defaults, first, progress)]
 
 
 # -- what the run ran on ------------------------------------------------------------
@@ -524,13 +637,28 @@ def _ints(text: str, what: str) -> list[int]:
     return values
 
 
-def main(args) -> int:
+def _axes(text: str | None) -> list[str]:
+    """``--scaling-axes``: every axis unless named."""
+    axes = list(SCALING_AXES) if text is None else [a for a in text.split(",") if a]
+    unknown = [a for a in axes if a not in SCALING_AXES]
+    if unknown:
+        raise GILayersError(f"--scaling-axes: unknown axis {', '.join(unknown)}; available: {', '.join(SCALING_AXES)}")
+    return axes
+
+
+def checked_arguments(args) -> tuple[list[str], list[Source]]:
+    """The methods and scenes to measure, with the list options parsed in ``args``.
+    Without scenes only a scaling run of axes that build their own (triangles,
+    instances) has anything to measure, and nothing to publish."""
     methods = args.methods.split(",") if args.methods else ao_methods()
     unknown = [m for m in methods if m not in ao_methods()]
     if unknown:
         raise GILayersError(f"unknown AO method(s) {', '.join(unknown)}; available: {', '.join(ao_methods())}")
     args.peer_samples = _ints(args.peer_samples, "--peer-samples")
     args.scaling_triangles = _ints(args.scaling_triangles, "--scaling-triangles")
+    args.scaling_instances = _ints(args.scaling_instances, "--scaling-instances")
+    args.scaling_instance_triangles = _ints(args.scaling_instance_triangles, "--scaling-instance-triangles")
+    args.scaling_axes = _axes(args.scaling_axes) if args.scaling else []
     if args.reference_samples < 1 or args.repeat < 1:
         raise GILayersError("--reference-samples and --repeat must be at least 1")
     names = list(scenes.AO_SCENES) if args.scenes is None else [n for n in args.scenes.split(",") if n]
@@ -538,20 +666,40 @@ def main(args) -> int:
         if name not in scenes.SCENES:
             raise GILayersError(f"unknown scene {name!r}; available: {', '.join(scenes.SCENES)}")
     todo = sources(names, args.blend)
-    if not todo:
-        raise GILayersError("no scenes to measure: give --scenes or --blend")
+    if not todo and (not args.scaling_axes or set(args.scaling_axes) & set(SCENE_AXES)):
+        raise GILayersError("no scenes to measure: give --scenes or --blend (or --scaling with --scaling-axes "
+                            "triangles,instances alone)")
+    if not todo and args.publish:
+        raise GILayersError("--publish needs scenes: a scaling run alone would replace the published tables")
+    return methods, todo
+
+
+def write_outputs(out_dir: Path, report: dict, sheet: list) -> list[str]:
+    """bench.json and bench.md, and where scenes were measured the error-time plot and
+    the contact sheet; returns the names written."""
+    names = ["bench.json", "bench.md"] + (["error_time.png", "contact_sheet.png"] if report["rows"] else [])
+    with output_files.atomic_paths(*(out_dir / n for n in names)) as tmp:
+        output_files.write_json(tmp[0], report)
+        Path(tmp[1]).write_text(markdown(report) + "\n")
+        if report["rows"]:
+            write_png(tmp[2], plot(report))
+            write_png(tmp[3], labelled_grid(sheet, tile_width=min(320, report["resolution"][0]), title=(
+                f"AO at each method's default and Cycles {SHEET_PEER} spp; error = method - reference "
+                f"(red: too light, blue: too dark, full at 0.25; grey: not compared)")))
+    return names
+
+
+def main(args) -> int:
+    methods, todo = checked_arguments(args)
     w, h = args.resolution
     out_dir = args.out_dir or ROOT / "build" / "bench" / f"{w}x{h}"
     out_dir.mkdir(parents=True, exist_ok=True)
     per_scene = 1 + sum(len(sweep(m, args.max_rays)) for m in methods) + len(args.peer_samples) * (
         2 if args.oidn_peers else 1)
-    scaling_steps = 0
-    if args.scaling:
-        scaling_steps = len(methods) * (3 + len(args.scaling_triangles)) + sum(
-            len([n for n in (1, 2, 4, 8, 16, 32) if count_parameter(m)]) for m in methods)
-    progress = Progress(per_scene * len(todo) + scaling_steps)
+    progress = Progress(per_scene * len(todo) + scaling_steps(args, methods))
     print(f"gilayers bench: {len(todo)} scene(s) at {w}x{h}, methods {', '.join(methods)}, Cycles peers "
-          f"{', '.join(map(str, args.peer_samples))} spp, reference 2x{args.reference_samples} spp", file=sys.stderr)
+          f"{', '.join(map(str, args.peer_samples))} spp, reference 2x{args.reference_samples} spp"
+          + (f", scaling {', '.join(args.scaling_axes)}" if args.scaling_axes else ""), file=sys.stderr)
     code = code_hash()
     renderer = json.dumps(gl.renderer_info(), sort_keys=True)
     rows, infos, sheet = [], [], []
@@ -560,22 +708,14 @@ def main(args) -> int:
         rows += scene_rows
         infos.append(info)
         sheet.append((source.name, tiles))
-    scaling = bench_scaling(args, methods, todo[0], progress) if args.scaling else []
+    scaling = bench_scaling(args, methods, todo[0] if todo else None, progress)
     command = "gilayers bench " + " ".join(sys.argv[sys.argv.index("bench") + 1:] if "bench" in sys.argv else [])
     report = {"command": command.strip(), "date": time.strftime("%Y-%m-%d"), "machine": machine(), "resolution": [w, h],
               "code": code, "rows": rows, "scenes": infos, "scaling": scaling,
               "seconds": time.perf_counter() - progress.started}
-    with output_files.atomic_paths(out_dir / "bench.json", out_dir / "bench.md", out_dir / "error_time.png",
-                                   out_dir / "contact_sheet.png") as (tmp_json, tmp_md, tmp_plot, tmp_sheet):
-        output_files.write_json(tmp_json, report)
-        Path(tmp_md).write_text(markdown(report) + "\n")
-        write_png(tmp_plot, plot(report))
-        write_png(tmp_sheet, labelled_grid(sheet, tile_width=min(320, w), title=(
-            f"AO at each method's default and Cycles {SHEET_PEER} spp; error = method - reference "
-            f"(red: too light, blue: too dark, full at 0.25; grey: not compared)")))
+    written = write_outputs(out_dir, report, sheet)
     print(markdown(report))
     if args.publish:
         publish(report, out_dir)
-    print(f"wrote {out_dir}/bench.json, bench.md, error_time.png, contact_sheet.png in "
-          f"{report['seconds'] / 60:.1f} min", file=sys.stderr)
+    print(f"wrote {', '.join(written)} in {out_dir} in {report['seconds'] / 60:.1f} min", file=sys.stderr)
     return 0

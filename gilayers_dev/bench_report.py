@@ -118,7 +118,69 @@ def _ms(seconds: float) -> str:
     return f"{seconds * 1e3:,.1f}" if seconds < 10 else f"{seconds * 1e3:,.0f}"
 
 
+def _exponent_line(axis: str, what: str, timed: str, rs, key: str) -> str:
+    cells = ", ".join(f"{r['x']:,}: {_ms(r[key])}" for r in rs)
+    return f"| {axis} | {what} | {timed} | {cells} | {slope([r['x'] for r in rs], [r[key] for r in rs]):.2f} |"
+
+
+def _mb(value) -> str:
+    return "—" if value is None else f"{value:,.1f}"
+
+
+def instance_table(rows) -> list[str]:
+    """The instancing axis row by row: what was placed, what it cost in time and memory."""
+    lines = ["| method | instances × triangles each | unique triangles | placed triangles | G-buffer | frame ms "
+             "| grid GPU MB | RSS MB | mesh grids built / reused |", "|---|---|---:|---:|---|---:|---:|---:|---|"]
+    for r in rows:
+        grids = "—" if r["mesh_grids_built"] is None else f"{r['mesh_grids_built']} / {r['mesh_grids_reused']}"
+        lines.append(f"| {r['method']} | {r['instances']:,} × {r['triangles_each']:,} | {r['unique_triangles']:,} "
+                     f"| {r['total_triangles']:,} | {r['gbuffer_method']} | {_ms(r['frame_s'])} "
+                     f"| {_mb(r['grid_gpu_mb'])} | {_mb(r['rss_mb'])} | {grids} |")
+    return lines
+
+
+def scaling_tables(scaling) -> list[str]:
+    """Time against each axis with its fitted exponent (time ~ x^k), and the instancing
+    axis' rows. Triangles and instances: the whole frame, since a ray-traced method's
+    grid and a traced G-buffer are passes of their own; otherwise the method's own
+    pass. Instances: one line per mesh size, so k is the cost of instances alone (0:
+    they cost nothing; 1: each costs as much as the first)."""
+    lines = ["| axis | what | timed | x: ms | exponent |", "|---|---|---|---|---:|"]
+    for axis in dict.fromkeys(r["axis"] for r in scaling):
+        of_axis = [r for r in scaling if r["axis"] == axis]
+        for method in dict.fromkeys(r["method"] for r in of_axis):
+            rs = [r for r in of_axis if r["method"] == method]
+            if axis == "instances":
+                for each in dict.fromkeys(r["triangles_each"] for r in rs):
+                    lines.append(_exponent_line(axis, f"{method}, {each:,} triangles each", "frame",
+                                                [r for r in rs if r["triangles_each"] == each], "frame_s"))
+            else:
+                lines.append(_exponent_line(axis, method, *(("frame", rs, "frame_s") if axis == "triangles"
+                                                            else ("AO pass", rs, "ao_s"))))
+        first = [r for r in of_axis if r["method"] == of_axis[0]["method"]]
+        if axis in ("pixels", "triangles"):
+            lines.append(_exponent_line(axis, "G-buffer", "pass", first, "gbuffer_s"))
+        if axis == "triangles":
+            lines.append(_exponent_line(axis, "extraction", "extract()", first, "extraction_s"))
+    instances = [r for r in scaling if r["axis"] == "instances"]
+    return lines + (["", *instance_table(instances)] if instances else [])
+
+
 def markdown(report: dict) -> str:
+    """The run's tables: the summary, the speed-up at equal error and the scenes (where
+    scenes were measured), the scaling axes (where run), and every row."""
+    rows, scaling = report["rows"], report.get("scaling") or []
+    lines = results_lines(report) if rows else []
+    if scaling:
+        lines += ([""] if lines else []) + scaling_tables(scaling)
+    if rows:
+        lines += ["", *row_lines(rows)]
+    return "\n".join(lines)
+
+
+def results_lines(report: dict) -> list[str]:
+    """Errors and times per method and point over the scenes, the speed-up at equal
+    error against the peers, and the scenes' facts."""
     rows, scene_info = report["rows"], report["scenes"]
     summary = summary_rows(rows)
     fronts = set()  # (method, point) on its method's Pareto front of MAE against frame time
@@ -146,32 +208,18 @@ def markdown(report: dict) -> str:
     for s in scene_info:
         lines.append(f"| {s['scene']} | {s['triangles']:,} | {s['ao_distance']:.4g} | {_ms(s['extraction_s'])} | "
                      f"{s['reference_samples']} spp, {s['reference_seconds']:.1f} s | {s['reference_noise_mae']:.4f} |")
-    scaling = report.get("scaling") or []
-    if scaling:
-        # Triangles: the whole frame, since a ray-traced method's acceleration structure
-        # is built by passes of its own; otherwise the method's own pass.
-        lines += ["", "| axis | what | timed | x: ms | exponent |", "|---|---|---|---|---:|"]
+    return lines
 
-        def line(axis, what, timed, rs, key):
-            cells = ", ".join(f"{r['x']:,}: {_ms(r[key])}" for r in rs)
-            lines.append(f"| {axis} | {what} | {timed} | {cells} | {slope([r['x'] for r in rs], [r[key] for r in rs]):.2f} |")
 
-        for axis in dict.fromkeys(r["axis"] for r in scaling):
-            for method in dict.fromkeys(r["method"] for r in scaling if r["axis"] == axis):
-                rs = [r for r in scaling if r["axis"] == axis and r["method"] == method]
-                line(axis, method, *(("frame", rs, "frame_s") if axis == "triangles" else ("AO pass", rs, "ao_s")))
-            first = [r for r in scaling if r["axis"] == axis and r["method"] == scaling[0]["method"]]
-            if axis in ("pixels", "triangles"):
-                line(axis, "G-buffer", "pass", first, "gbuffer_s")
-            if axis == "triangles":
-                line(axis, "extraction", "extract()", first, "extraction_s")
-    lines += ["", "| scene | method | point | MAE | bias | RMSE | RMSE vs truth | p99 | >0.1 | frame ms | AO pass ms |",
-              "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+def row_lines(rows) -> list[str]:
+    """Every measured row: each scene, method and point."""
+    lines = ["| scene | method | point | MAE | bias | RMSE | RMSE vs truth | p99 | >0.1 | frame ms | AO pass ms |",
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         lines.append(f"| {r['scene']} | {r['method']} | {r['point']} | {r['mae']:.4f} | {r['bias']:+.4f} | "
                      f"{r['rmse']:.4f} | {r['rmse_vs_truth']:.4f} | {r['p99']:.3f} | {100 * r['share_over_0_1']:.1f}% | "
                      f"{_ms(r['frame_s'])} | {_ms(r['ao_s'])} |")
-    return "\n".join(lines)
+    return lines
 
 
 def machine_line(report: dict) -> str:

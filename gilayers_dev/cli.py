@@ -29,8 +29,15 @@ def bench_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-rays", type=int, default=256, help="most rays per pixel swept for ray-traced methods (default 256)")
     p.add_argument("--no-oidn-peers", dest="oidn_peers", action="store_false",
                    help="leave out Cycles + Open Image Denoise (Blender's Denoise node) at each peer sample count")
-    p.add_argument("--scaling", action="store_true", help="also measure time against pixels, samples and triangles")
+    p.add_argument("--scaling", action="store_true",
+                   help="also measure time against pixels, samples, triangles and instances")
+    p.add_argument("--scaling-axes", help="the scaling run's axes, comma-separated, of pixels, samples, triangles and "
+                   "instances (default: every axis; triangles and instances alone need no --scenes)")
     p.add_argument("--scaling-triangles", default="10000,100000,1000000,4000000", help="triangle counts of the scaling run")
+    p.add_argument("--scaling-instances", default="1,100,1000,10000",
+                   help="instance counts of the instancing axis, a field of one rock as collection instances (default %(default)s)")
+    p.add_argument("--scaling-instance-triangles", default="2048,131072",
+                   help="triangles per instance of the instancing axis, each rounded up to 8 * 4^k (default %(default)s)")
     p.add_argument("--out-dir", type=Path, help="folder of bench.json, bench.md and the PNGs (default build/bench/WxH)")
     p.add_argument("--fresh", action="store_true", help="re-measure GI Layers' rows even where cached")
     p.add_argument("--publish", action="store_true", help="copy the results to docs/measurements/ and the README")

@@ -32,37 +32,13 @@ sys.path.insert(0, str(ROOT / "scripts"))
 
 import bpy  # noqa: E402
 
-from bench_instancing import SPACING, rock  # noqa: E402
-from gi_layers.blender import scenes  # noqa: E402
 from gi_layers.blender.extract import extract  # noqa: E402
 from gi_layers.blender.reference import render_reference  # noqa: E402
 from gi_layers.core import gl  # noqa: E402
 from gi_layers.core.render import render_layers  # noqa: E402
+from gilayers_dev.rock_field import AO_DISTANCE, build_field  # noqa: E402
 
-WIDTH, HEIGHT = 1920, 1080
-AO_DISTANCE = 1.0  # one rock radius
-
-
-def build_field(instances: int, triangles: int, seed: int = 0):
-    rng = np.random.default_rng(seed)
-    scene = scenes.empty_file()
-    scenes.set_resolution(scene, WIDTH, HEIGHT)
-    side = SPACING * max(1.0, np.sqrt(instances))
-    tris = rock(triangles)
-    mesh = scenes.mesh_from_arrays("Rock", tris.reshape(-1, 3), np.arange(tris.shape[0] * 3).reshape(-1, 3))
-    source = scenes.instance_source(scenes.link(scene, "Rock", mesh), "Rocks")
-    for k in range(instances):
-        location = (0.0, 0.0, 0.3) if instances == 1 else (rng.uniform(-side / 2, side / 2),
-                                                           rng.uniform(-side / 2, side / 2), 0.3)
-        s = rng.uniform(0.6, 1.4)
-        scenes.instance_of(scene, f"Rock{k}", source, location, tuple(rng.uniform(0, 2 * np.pi, 3)), (s, s, s))
-    scenes.link(scene, "Ground", scenes.grid_mesh("Ground", 1, 1, (2 * side, 2 * side)))
-    target = (0.0, 0.0, 0.0)
-    eye = (0.0, -(0.5 * side + 6.0), 0.3 * side + 4.0)
-    # Looking at the field's middle from above its near edge.
-    scenes.add_camera(scene, eye, target, lens=35.0, clip_start=0.1, clip_end=10 * side)
-    scene.world.light_settings.distance = AO_DISTANCE
-    return scene
+RESOLUTION = (1920, 1080)
 
 
 def timed(work):
@@ -72,7 +48,7 @@ def timed(work):
 
 
 def run_one(instances: int, triangles: int, samples: int, with_cycles: bool) -> dict:
-    scene, build_s, _ = timed(lambda: build_field(instances, triangles))
+    scene, build_s, _ = timed(lambda: build_field(instances, triangles, RESOLUTION))
     view_layer = scene.view_layers[0]
     arrays, extract_s, _ = timed(lambda: extract(scene, view_layer))
     settings = {"ao_rt.samples": samples, "ao_rt.denoise": "off", "ao_distance": AO_DISTANCE}

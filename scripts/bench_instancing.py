@@ -30,27 +30,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bench_raytrace import sphere  # noqa: E402
 from gi_layers.core import gl  # noqa: E402
 from gi_layers.core.camera import Camera  # noqa: E402
 from gi_layers.core.raytrace.gpu import GridTextures, trace_rays  # noqa: E402
 from gi_layers.core.raytrace.grid import GridMemoryError  # noqa: E402
 from gi_layers.core.raytrace.instances import build_scene_grid  # noqa: E402
 from gi_layers.core.scene import VISIBLE_CAMERA, VISIBLE_SHADOW, SceneArrays, build_mesh  # noqa: E402
+from gilayers_dev.rock_field import field_side, rock  # noqa: E402
 
 WIDTH, HEIGHT = 1920, 1080
-SPACING = 6.0  # rock radius 1: a rock per 6 x 6 units of ground
-
-
-def rock(triangles: int) -> np.ndarray:
-    """A unit sphere of 8 * 4^k >= ``triangles`` triangles (bench_raytrace's subdivided
-    octahedron), its radius bumped by a few low-frequency waves so no two views are alike."""
-    subdivisions = 0
-    while 8 * 4**subdivisions < triangles:
-        subdivisions += 1
-    unit = sphere(subdivisions)
-    bump = 1.0 + 0.08 * np.sin(5 * unit[..., 0]) * np.cos(4 * unit[..., 1]) + 0.04 * np.sin(9 * unit[..., 2])
-    return unit * bump[..., None]
 
 
 def mesh_of(name: str, tris: np.ndarray, normals: np.ndarray | None = None):
@@ -62,7 +50,7 @@ def mesh_of(name: str, tris: np.ndarray, normals: np.ndarray | None = None):
 
 def field(instances: int, triangles: int, seed: int = 0) -> SceneArrays:
     rng = np.random.default_rng(seed)
-    side = SPACING * max(1.0, np.sqrt(instances))
+    side = field_side(instances)
     # Camera above the field's near edge, looking down 30 degrees towards its middle.
     pitch = np.radians(-30.0)
     rotation = np.array([[1, 0, 0], [0, np.cos(pitch), -np.sin(pitch)], [0, np.sin(pitch), np.cos(pitch)]])

@@ -45,27 +45,11 @@ from gi_layers.core.raytrace import grid as grid_build  # noqa: E402
 from gi_layers.core.raytrace.gpu import GridTextures, trace_rays  # noqa: E402
 from gi_layers.core.raytrace.staged import trace_staged  # noqa: E402
 from gi_layers.core.raytrace.triangles import Triangles  # noqa: E402
+from gilayers_dev.rock_field import sphere  # noqa: E402
 
 WIDTH, HEIGHT = 1920, 1080
 AO_DISTANCE = 1.0  # terrain is 200 units across: a short, AO-like range
 ROCK_SUBDIVISIONS = 3  # an octahedron subdivided 3 times: 512 triangles per rock
-
-
-def sphere(subdivisions: int) -> np.ndarray:
-    """Unit sphere triangles (T, 3, 3): an octahedron subdivided, pushed onto the sphere."""
-    o = np.eye(3)
-    faces = []
-    for sx in (1, -1):
-        for sy in (1, -1):
-            for sz in (1, -1):
-                a, b, c = sx * o[0], sy * o[1], sz * o[2]
-                faces.append([a, b, c] if sx * sy * sz > 0 else [a, c, b])
-    tris = np.array(faces, np.float64)
-    for _ in range(subdivisions):
-        a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
-        ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
-        tris = np.concatenate([np.stack(t, 1) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
-    return tris / np.linalg.norm(tris, axis=-1, keepdims=True)
 
 
 def height(x, z):

@@ -207,3 +207,47 @@ def test_cache_keys_change_with_what_changes_their_numbers_and_nothing_else(tmp_
     assert keys(src=bench.Source("room", blend)) == first
     blend.write_bytes(b"BLENDER-v503 two")
     assert keys(src=bench.Source("room", blend)) != first
+
+
+# -- scaling: the instancing axis ----------------------------------------------------------
+
+
+def test_the_instancing_axis_measures_time_and_memory_against_the_instance_count(tmp_path):
+    # Through the command line, so an option the axis does not read, or an axis left out
+    # of the run or the tables, fails here. 40 copies of a 32,768-triangle rock add more
+    # than grid.instancing=auto's 2^20 triangles, so the rock is instanced (its mesh
+    # grid built once, then reused) and the G-buffer traced; one rock is flattened.
+    out = tmp_path / "instances"
+    run = subprocess.run([sys.executable, ENTRY, "bench", "--scenes", "", "--methods", "ao_rt,ao_ssao", "--scaling",
+                          "--scaling-axes", "instances", "--scaling-instances", "1,40",
+                          "--scaling-instance-triangles", "30000", "--resolution", "64x36", "--repeat", "2",
+                          "--out-dir", out], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    assert sorted(os.listdir(out)) == ["bench.json", "bench.md"]  # no scenes: no plot, no contact sheet
+    report = json.loads((out / "bench.json").read_text())
+    rows = report["scaling"]
+    assert report["rows"] == [] and {r["axis"] for r in rows} == {"instances"}
+    assert sorted((r["method"], r["instances"]) for r in rows) == [("ao_rt", 1), ("ao_rt", 40), ("ao_ssao", 1),
+                                                                 ("ao_ssao", 40)]
+    rock = 32768  # 30,000 rounded up to 8 * 4^k
+    for r in rows:
+        assert r["x"] == r["instances"] and r["triangles_each"] == rock
+        assert r["unique_triangles"] == rock + 2  # the rock and the ground's two, whatever the count
+        assert r["total_triangles"] == r["instances"] * rock + 2
+        assert r["frame_s"] > 0 and r["gbuffer_s"] > 0 and r["extraction_s"] > 0
+        assert 0 < r["rss_mb"] <= r["peak_rss_mb"]
+        assert r["gbuffer_method"] == ("traced" if r["instances"] == 40 else "rasterised")
+        if r["method"] == "ao_rt" or r["gbuffer_method"] == "traced":
+            assert r["grid_gpu_mb"] > 0
+    field = [r for r in rows if r["instances"] == 40]
+    assert all(r["mesh_grids_built"] + r["mesh_grids_reused"] == 2 for r in field)  # one rock grid per timed run
+    assert sum(r["mesh_grids_built"] for r in field) <= 1  # built once in the process, reused after
+    one = next(r for r in rows if (r["method"], r["instances"]) == ("ao_rt", 1))
+    many = next(r for r in rows if (r["method"], r["instances"]) == ("ao_rt", 40))
+    assert many["grid_gpu_mb"] < 2 * one["grid_gpu_mb"]  # the rock's grid once, not 40 copies of it
+    md = (out / "bench.md").read_text()
+    assert "| instances | ao_rt, 32,768 triangles each | frame | 1: " in md  # with its fitted exponent
+    assert "| ao_rt | 40 × 32,768 | 32,770 | 1,310,722 | traced |" in md
+    tables = subprocess.run([sys.executable, ENTRY, "bench", "--tables-from", out / "bench.json"],
+                            capture_output=True, text=True, timeout=300)
+    assert tables.returncode == 0 and tables.stdout.strip() == md.strip()

@@ -70,7 +70,14 @@ class Instances:
         placed = np.array([g.triangles.count for g in self.meshes], np.int64)[self.mesh] if self.count else []
         return {"instanced_meshes": len(self.meshes), "mesh_grids_built": len(self.meshes) - self.reused,
                 "mesh_grids_reused": self.reused, "instances": self.count,
-                "instanced_triangles": self.unique_triangles, "triangles_placed": int(np.sum(placed))}
+                "instanced_triangles": self.unique_triangles, "triangles_placed": int(np.sum(placed)),
+                "instanced_gpu_bytes": self.gpu_bytes}
+
+    @property
+    def gpu_bytes(self) -> int:
+        """The mesh grids' and instance records' GPU bytes, as the budget counts them:
+        the world grid's own ``gpu_bytes`` leaves them out."""
+        return int(sum(g.statistics()["gpu_bytes"] for g in self.meshes)) + self.count * INSTANCE_BYTES_GPU
 
     @classmethod
     def none(cls) -> "Instances":
