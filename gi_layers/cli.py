@@ -268,7 +268,7 @@ def cmd_render(args) -> int:
     arrays = extract(scene, view_layer)
     extraction = time.perf_counter() - t0
     result = render_layers(arrays, args.layers, settings, inputs)
-    channels = output_files.layer_channels(result.layers, result.specs, arrays.view_layer)
+    channels = output_files.layer_channels(result.layers, result.specs, arrays.view_layer, arrays.blender_version)
     report = {**result.report, "extraction_seconds": extraction, "frame": scene.frame_current, "exr": str(out)}
     if "color" in report.get("inputs", {}):
         report["inputs"]["color"]["file"] = str(args.color)
@@ -278,6 +278,8 @@ def cmd_render(args) -> int:
         if preview:
             write_png(temporaries[1], contact_sheet(result.layers))
         output_files.write_json(temporaries[-1], report)
+    for line in report.get("warnings", ()):
+        print(f"gilayers: warning: {line} (listed in {report_path})", file=sys.stderr)
     print(f"wrote {out} ({', '.join(result.layers)}) in {report['total_seconds'] + extraction:.3f} s")
     return 0
 

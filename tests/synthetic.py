@@ -89,3 +89,16 @@ def step_edge(**camera):
     far = rectangle("far", 0, 50, 50)
     return scene_of([(near, translation(z=-4)), (far, translation(z=-40))],
                     **{"resolution": (64, 32), "clip_end": 100.0, **camera})
+
+
+def geodesic_sphere(radius, subdivisions, centre):
+    """A closed sphere of 8 * 4**subdivisions near-equal triangles: an octahedron's faces
+    split in four, again and again, pushed onto the sphere."""
+    e = np.eye(3)
+    tris = np.array([[sx * e[0], sy * e[1], sz * e[2]][:: 1 if sx * sy * sz > 0 else -1]
+                     for sx in (1, -1) for sy in (1, -1) for sz in (1, -1)])
+    for _ in range(subdivisions):
+        a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
+        ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
+        tris = np.concatenate([np.stack(t, 1) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
+    return tris / np.linalg.norm(tris, axis=-1, keepdims=True) * radius + centre

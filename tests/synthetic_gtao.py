@@ -1,4 +1,4 @@
-"""Scenes and exact answers for the GTAO tests: an open plane and a 90-degree corner.
+"""Scenes and exact answers for the GTAO tests: an open plane, a 90-degree corner and a box on a floor.
 
 The corner is a floor (z = 0, normal +Z) meeting a wall (y = 0, normal -Y). For a floor
 point at distance x from the wall, a direction w of the upper hemisphere is blocked
@@ -17,7 +17,7 @@ import numpy as np
 
 from gi_layers.core.camera import Camera
 from gi_layers.core.scene import SceneArrays
-from synthetic import planar_quad
+from synthetic import aligned_box, planar_quad
 
 
 def look_at(position, target, up=(0.0, 0.0, 1.0)):
@@ -126,3 +126,30 @@ def box_visibility_quadrature(point, normal, radius, boxes, n=400):
             blocked |= (near <= far) & (far > 0) & (np.maximum(near, 0) < radius)
     weight = np.cos(t) * np.sin(t) * (np.pi / 2 / n) * (np.pi / n) / np.pi
     return 1.0 - float(np.sum(weight * blocked))
+
+
+def box_on_floor_scene(resolution=(320, 240), ao_distance=0.5):
+    """A unit cube standing on a wide floor, seen from above and in front: the contact
+    shadow on the floor in front of it is smooth and fills a region of the frame."""
+    floor = planar_quad("floor", [(-4, -4, 0), (4, -4, 0), (4, 4, 0), (-4, 4, 0)], (0, 0, 1))
+    cube = aligned_box("cube", (-0.5, -0.5, 0.0), (0.5, 0.5, 1.0))
+    camera = look_at((0.0, -3.0, 2.6), (0.0, 0.0, 0.2))
+    return world_scene([floor, cube], camera, ao_distance=ao_distance, resolution=resolution, lens_mm=35.0)
+
+
+def short_period_error(error, shortest_smooth_period=8.0):
+    """How much of an error image lies at spatial periods shorter than
+    ``shortest_smooth_period`` pixels, where a per-pixel dither lives (a smooth bias does
+    not): (that share of its energy, its RMS). The error's mean is removed and a 2D Hann
+    window keeps the region's borders out of the spectrum; the RMS is the window's,
+    rescaled to the unwindowed signal."""
+    e = np.asarray(error, dtype=np.float64)
+    e = e - e.mean()
+    window = np.hanning(e.shape[0])[:, None] * np.hanning(e.shape[1])[None, :]
+    power = np.abs(np.fft.fft2(e * window)) ** 2
+    fy, fx = np.fft.fftfreq(e.shape[0])[:, None], np.fft.fftfreq(e.shape[1])[None, :]
+    short = np.hypot(fx, fy) >= 1.0 / shortest_smooth_period
+    share = float(power[short].sum() / power.sum())
+    # Parseval: the spectrum's sum is N times the windowed signal's sum of squares.
+    rms = np.sqrt(power[short].sum() / e.size ** 2 / np.mean(window ** 2))
+    return share, float(rms)

@@ -15,8 +15,8 @@ from gi_layers.core.scene import SceneArrays
 from synthetic import quad, rotation_x, scale, scene_of, translation
 from synthetic import aligned_box, planar_quad
 from synthetic_gtao import (
-    box_visibility_quadrature, corner_bent_normal_quadrature, corner_meshes, corner_visibility,
-    corner_visibility_quadrature, look_at, world_positions, world_scene,
+    box_on_floor_scene, box_visibility_quadrature, corner_bent_normal_quadrature, corner_meshes, corner_visibility,
+    corner_visibility_quadrature, look_at, short_period_error, world_positions, world_scene,
 )
 
 LAYERS = ["ao_gtao", "bent_normal", "depth", "normal"]
@@ -26,7 +26,10 @@ WALL_HEIGHT, WALL_HALF_WIDTH = 3.0, 4.0  # corner_meshes' defaults: both > 2 R
 # beyond its central columns on either side, so no horizon is cut by the image edge.
 CORNER_CAMERA = dict(position=(0.0, -3.2, 2.0), target=(0.0, 0.0, 0.5), lens_mm=35.0)
 COLUMNS = slice(50, 110)  # of 160: |X| < 0.9, so X +- R stays on screen and on the wall
-FEW = {"ao_gtao.slices": 3, "ao_gtao.steps": 8, "ao_gtao.blur_radius": 0}  # below medium, blur off
+# 3 x 8 at full resolution, blur off: the estimator itself, per pixel (medium evaluates
+# half the resolution; that is test_reduced_resolution_evaluates_fewer_pixels_as_exactly's).
+FULL = {"ao_gtao.resolution": 1.0}
+FEW = {"ao_gtao.slices": 3, "ao_gtao.steps": 8, "ao_gtao.blur_radius": 0, **FULL}
 
 
 def angle_deg(a, b):
@@ -115,14 +118,15 @@ def test_floor_ao_near_a_wall_matches_the_exact_visibility_within_r():
     # Tolerance, from the method's error terms at 3 slices x 8 steps:
     # - slices: the control variate is unbiased over the slice rotation; its per-pixel
     #   spread is sigma <= 0.015 here (measured <= 0.011), and the rotations of a row
-    #   (interleaved gradient noise) are stratified, so a row mean is within
-    #   3 sigma / sqrt(54) = 0.006 even for independent pixels;
+    #   (the noise tile's: every row holds all four quarters of the rotation's range)
+    #   are stratified, so a row mean is within 3 sigma / sqrt(54) = 0.006 even for
+    #   independent pixels;
     # - steps: where two steps straddle R, the refinement samples the surface where it
     #   crosses R (on the wall's plane: exactly), and the rim step guarantees a straddle;
     #   left is a refinement that lands on the floor side of the crease, <= 0.002 at 8
-    #   steps (RMS 0.016 at 2, see the convergence test);
+    #   steps (RMS 0.021 at 2, see the convergence test);
     # - the horizon itself: exact for this height field (checked in Python to 4e-5).
-    # So 0.008; measured 0.0007. Without the refinement the cut at R is short by a step
+    # So 0.008; measured 0.0022. Without the refinement the cut at R is short by a step
     # (0.036), without the rim step 0.026, with a 2 % falloff 0.041, without Eq. 10's
     # |n_p| weight 0.068.
     rows = corner_rows(FEW)
@@ -142,15 +146,36 @@ def test_reduced_resolution_evaluates_fewer_pixels_as_exactly(resolution):
     assert len(errors) >= 25 and np.abs(errors).max() < 0.008
 
 
+def denoised_corner_visibility(x_rows, step):
+    """The exact visibility per image row as the defaults' denoiser sees it: GTAO's box
+    over one noise tile ([1 2 2 2 1] / 8) at the AO resolution, whose texels are
+    ``step`` rows apart, then (at half resolution) the upsampling's mean of the two
+    nearest; each tap at its own row's x (rows are not evenly spaced in x)."""
+    index = np.arange(len(x_rows), dtype=np.float64)
+    box = ((-2, 1), (-1, 2), (0, 2), (1, 2), (2, 1))
+    upsample = ((-0.5, 0.5), (0.5, 0.5)) if step == 2 else ((0.0, 1.0),)
+    total = np.zeros(len(x_rows))
+    for offset, weight in box:
+        for shift, share in upsample:
+            x = np.interp(index + offset * step + shift, index, x_rows)
+            total += weight / 8 * share * corner_visibility(x, RADIUS)
+    return total
+
+
 def test_blurred_defaults_stay_close_to_the_exact_visibility():
-    # The bilateral blur (medium: sigma 2 px; a row is 0.044 in x) adds its curvature
-    # term, 0.5 AO'' sigma^2: AO is concave in x, so it darkens, by <= 0.004 (measured
-    # 0.0013 on average, 0.0031 where AO bends into 1 at x = R). Within 4 rows of the
-    # crease its taps lie on one side only (the wall is off the floor's plane) and the
-    # slope biases it up (+0.02 at the crease): those rows are left out.
-    rows = corner_rows({})
-    errors = np.array([ao.mean() - corner_visibility(x, RADIUS) for x, ao, _ in rows if 0.2 < x < 1.2 * RADIUS])
-    assert len(errors) >= 25 and np.abs(errors).max() < 0.006 and abs(errors.mean()) < 0.003
+    # The defaults (medium) evaluate half the resolution and average each noise tile
+    # there: the kernel spans +-4 rows (a row is 0.02-0.04 in x), so it adds its
+    # curvature term, up to 0.011 where AO bends into 1 at x = R (AO is concave in x:
+    # darker). That term is the kernel's, computed here from the exact visibility
+    # (denoised_corner_visibility); against it the rows agree within what the slices
+    # and steps leave, 0.008 as for the raw estimate at 3 x 8 above (measured 0.0060
+    # at 2 x 6, 0.0063 against the exact visibility itself). Within 4 rows of the crease the taps lie on one side only (the wall is
+    # off the floor's plane) and the slope biases them up: those rows are left out.
+    rows = [(x, ao.mean()) for x, ao, _ in corner_rows({})]
+    x_rows = np.array([x for x, _ in rows])
+    expected = denoised_corner_visibility(x_rows, step=2)
+    errors = np.array([ao - e for (x, ao), e in zip(rows, expected, strict=True) if 0.2 < x < 1.2 * RADIUS])
+    assert len(errors) >= 25 and np.abs(errors).max() < 0.008 and abs(errors.mean()) < 0.003
 
 
 # -- (3) ranges, coverage, bent normals -------------------------------------------------
@@ -187,7 +212,7 @@ def test_outputs_are_finite_in_range_and_zero_on_background(settings):
 def test_bent_normals_by_the_wall_tilt_away_from_it_by_the_exact_angle():
     # The exact cosine-weighted mean open direction (quadrature) leans away from the wall
     # (towards -Y) by up to 30 degrees at the crease; per row the mean agrees within
-    # 0.5 degrees (measured <= 0.06; per-pixel spread <= 0.7 degrees).
+    # 0.5 degrees (measured <= 0.18).
     rows = corner_rows(FEW)
     tilted = 0
     for x, _, bent in rows:
@@ -214,7 +239,7 @@ def test_thickness_lifts_the_height_field_shadow_of_a_thin_pole_and_nothing_else
     exact = box_visibility_quadrature((0.0, 0.0, 0.0), (0, -1, 0), RADIUS, [pole_box], n=200)
     errors = {}
     for thickness in (0.0, 0.5):
-        result = render_layers(scene, LAYERS, {"ao_gtao.blur_radius": 0, "ao_gtao.slices": 8,
+        result = render_layers(scene, LAYERS, {**FULL, "ao_gtao.blur_radius": 0, "ao_gtao.slices": 8,
                                                "ao_gtao.steps": 16, "ao_gtao.thickness": thickness})
         points = world_positions(scene, result.layers["depth"][..., 0])
         beside = (np.abs(points[..., 1]) < 1e-4) & (np.abs(points[..., 2]) < 0.3) & (np.abs(points[..., 0]) < 0.02)
@@ -236,16 +261,19 @@ def test_translation_and_scale_change_nothing_but_float_noise(offset, factor):
     # measured: identical when translated, <= 1.3e-6 when scaled, 1e-7 on average).
     # A value exactly on a comparison (R, a depth step, the blur's plane tolerance) can
     # flip at isolated pixels, by up to a neighbour's share of the blur: rare, and small.
+    # The denoiser's box over a 4 x 4 noise tile carries one raw flip to its 5 x 5 taps,
+    # each by at least 1/64 of it, so the share of changed pixels is 25 times the raw
+    # flips' (measured when scaled: 4 raw pixels of 19,200, 46 after it).
     settings = {"ao_gtao.preset": "high"}
     base = render_layers(corner_scene(), LAYERS, settings).layers
     moved = render_layers(corner_scene(np.asarray(offset, dtype=float), factor), LAYERS,
                           {**settings, "ao_distance": RADIUS * factor}).layers
     d_ao = np.abs(moved["ao_gtao"] - base["ao_gtao"])
-    assert np.mean(d_ao > 1e-4) < 2e-3 and d_ao.max() < 0.02 and d_ao.mean() < 1e-5
+    assert np.mean(d_ao > 1e-4) < 25 * 2e-4 and d_ao.max() < 0.02 and d_ao.mean() < 1e-5
     covered = base["depth"][..., 0] < 1e9
     assert np.array_equal(covered, moved["depth"][..., 0] < 1e9)
     bent = angle_deg(moved["bent_normal"][covered], base["bent_normal"][covered])
-    assert np.mean(bent > 0.01) < 2e-3 and bent.max() < 1.0
+    assert np.mean(bent > 0.01) < 25 * 2e-4 and bent.max() < 1.0  # the same flips, through the same denoiser
 
 
 # -- (5) convergence --------------------------------------------------------------------
@@ -253,7 +281,43 @@ def test_translation_and_scale_change_nothing_but_float_noise(offset, factor):
 
 def test_more_slices_and_steps_reduce_the_corner_error():
     # Few steps miss the wall within R; few slices leave rotation noise.
-    # Measured RMS over the rows: 2x2: 0.016, 3x8: 0.0002, 16x32: 0.00003.
-    rms = [np.sqrt(np.mean(corner_errors({"ao_gtao.blur_radius": 0, "ao_gtao.slices": s, "ao_gtao.steps": k}) ** 2))
+    # Measured RMS over the rows: 2x2: 0.021, 3x8: 0.0009, 16x32: 0.00004.
+    rms = [np.sqrt(np.mean(corner_errors({**FULL, "ao_gtao.blur_radius": 0, "ao_gtao.slices": s, "ao_gtao.steps": k}) ** 2))
            for s, k in ((2, 2), (3, 8), (16, 32))]
     assert rms[0] > 10 * rms[1] and rms[1] > 3 * rms[2] and rms[2] < 2e-4
+
+
+# -- (6) noise without a pattern --------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def contact_shadow():
+    """The box-on-floor scene, the floor's rectangle of pixels in front of the box (from
+    3 cm off its face to 0.8 m, |X| < 1), and there GTAO nearly converged: 16 slices x 24
+    steps, each pixel's slices in 16 rotations over the noise tile (256 in all)."""
+    scene = box_on_floor_scene()
+    result = render_layers(scene, ["ao_gtao", "depth"], {**FULL, "ao_gtao.slices": 16, "ao_gtao.steps": 24})
+    depth = result.layers["depth"][..., 0]
+    points = world_positions(scene, depth)
+    floor = (depth < 1e9) & (np.abs(points[..., 2]) < 1e-4)
+    front = floor & (points[..., 1] < -0.53) & (points[..., 1] > -1.3) & (np.abs(points[..., 0]) < 1.0)
+    rows, columns = np.nonzero(front)
+    region = (slice(rows.min(), rows.max() + 1), slice(columns.min(), columns.max() + 1))
+    assert floor[region].all() and front.sum() > 8000
+    return scene, region, result.layers["ao_gtao"][..., 0]
+
+
+@pytest.mark.parametrize("preset", ["low", "medium", "high"])
+def test_the_contact_shadow_on_a_floor_shows_no_dither(contact_shadow, preset):
+    # Each pixel's slice rotation and step offset come from a 4 x 4 tile, and the
+    # denoiser is a box over exactly one tile, whose response is zero at the tile's
+    # frequencies: on a flat floor the periodic error cancels. What is left at periods
+    # under two tiles (8 px), where any per-pixel dither lives, must be a minor share of
+    # the error and well below what an 8-bit preview shows (1/255 = 0.0039): RMS under
+    # 0.0015. Measured: 2-29 % and 0.0004-0.0010; with interleaved gradient noise and a
+    # Gaussian of one or no taps it was 85-97 % and 0.0025-0.0052 (the dither of the
+    # showcase's contact shadows).
+    scene, region, converged = contact_shadow
+    ao = render_layers(scene, ["ao_gtao"], {"ao_gtao.preset": preset}).layers["ao_gtao"][..., 0]
+    share, rms = short_period_error((ao - converged)[region])
+    assert share < 0.5 and rms < 0.0015, f"{share:.1%} of the error at short periods, RMS {rms:.5f}"

@@ -155,7 +155,11 @@ def test_moving_far_away_and_rescaling_changes_nothing_but_float_noise(scale):
     sphere = ((uv_sphere(0.3), translation(0.6, -0.5, 0.3)),)
     near = Corner(resolution=(96, 72), extra=sphere)
     far = Corner(resolution=(96, 72), extra=sphere, offset=(1e5, -2e5, 1e5), scale=scale)
-    full = {"ao_hbao.resolution": 1.0}  # half resolution's min/max picks are tested elsewhere
+    # Half resolution's min/max picks are tested elsewhere. Without the guard band: its
+    # second raster, through a projection of its own, may cover a silhouette pixel at one
+    # scale and not at the other (one pixel moves by 5e-5 here); test_ao.py's invariance
+    # test covers the layers with it.
+    full = {"ao_hbao.resolution": 1.0, "gbuffer.guard_band": 0.0}
     a = render_layers(near.scene(), ["ao_hbao"], {"ao_distance": RADIUS, **full}).layers["ao_hbao"]
     b = render_layers(far.scene(), ["ao_hbao"], {"ao_distance": RADIUS * scale, **full}).layers["ao_hbao"]
     assert np.array_equal(a == 0, b == 0)  # same coverage

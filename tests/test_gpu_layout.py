@@ -54,3 +54,21 @@ def test_the_gpu_reads_the_values_python_writes(tmp_path, monkeypatch):
             out.release()
     expected = [gpu_layout.NO_TRIANGLE, VISIBLE_GLOSSY, lights.AREA, gpu_layout.LIGHT_TEXELS << gpu_layout.TRI_ROW_BITS]
     np.testing.assert_array_equal(values, expected)
+
+
+# OpenGL 4.1 core guarantees a fragment shader 16 texture units
+# (GL_MAX_TEXTURE_IMAGE_UNITS), and Apple's drivers give exactly that: a program that
+# samples more links on llvmpipe (32) and fails on a Mac.
+FRAGMENT_SAMPLERS_GUARANTEED = 16
+VERTEX_SHADER_OF = {"common/gbuffer.frag": "common/gbuffer.vert", "bake/locate.frag": "bake/locate.vert",
+                    "bake/coverage.frag": "bake/locate.vert", "bake/seams.frag": "bake/seams.vert"}
+FRAGMENT_PROGRAMS = [name for name in PROGRAMS if name.endswith(".frag")]
+
+
+@pytest.mark.parametrize("name", FRAGMENT_PROGRAMS)
+def test_no_program_samples_more_textures_than_every_gl_4_1_driver_has(name):
+    source = gl.program_source(name)
+    samplers = set(re.findall(r"^\s*uniform\s+[iu]?sampler\w+\s+(\w+)\s*;", source, re.MULTILINE))
+    prog = gl.program(VERTEX_SHADER_OF.get(name, "common/fullscreen.vert"), name)
+    active = sorted(s for s in samplers if s in prog)
+    assert len(active) <= FRAGMENT_SAMPLERS_GUARANTEED, f"{name} samples {len(active)} textures: {active}"

@@ -13,8 +13,10 @@ from gi_layers.core.raytrace.gpu import GridTextures, trace_rays
 from gi_layers.core.raytrace.instances import build_scene_grid
 from gi_layers.core.raytrace.triangles import flatten
 from gi_layers.core.render import render_layers
-from gi_layers.core.scene import VISIBLE_ALL, VISIBLE_CAMERA, VISIBLE_SHADOW, InstanceShading, SceneArrays, build_mesh
-from test_raytrace import assert_matches, brute_force, geodesic_sphere, unit
+from gi_layers.core.scene import (VISIBLE_ALL, VISIBLE_CAMERA, VISIBLE_SHADOW, InstanceShading, LightPaths, SceneArrays,
+                                  build_mesh)
+from synthetic import geodesic_sphere
+from test_raytrace import assert_matches, brute_force, unit
 
 CAMERA = Camera(resolution=(32, 32), lens_mm=50.0, sensor_width=36.0, clip_start=0.01, clip_end=1000.0,
                 camera_to_world=np.eye(4))
@@ -199,12 +201,17 @@ def test_layers_of_instanced_meshes_are_those_of_their_flattened_copies():
                         instance_shading=InstanceShading(rng.uniform(0.1, 0.9, (count, 3)), np.zeros((count, 3)),
                                                          np.zeros(count)),
                         world_color=(0.6, 0.7, 0.8), ao_distance=1.0)
-    settings = {"ao_rt.samples": 8, "ao_rt.denoise": "off", "reflection_rt.samples": 4, "reflection_rt.denoise": "off"}
-    kept = render_layers(scene, ["ao_rt", "reflection_rt"], {**settings, "grid.instancing": "on"})
-    flat = render_layers(scene, ["ao_rt", "reflection_rt"], {**settings, "grid.instancing": "off"})
+    # The diffuse passes too, lit by the world alone and one bounce: their colour is the
+    # hit's own instance's, their light found by rays through both kinds of grid.
+    scene.light_paths = LightPaths(diffuse_bounces=1)
+    layers = ["ao_rt", "reflection_rt", "diffuse_direct", "diffuse_indirect", "diffuse_color"]
+    settings = {"ao_rt.samples": 8, "ao_rt.denoise": "off", "reflection_rt.samples": 4, "reflection_rt.denoise": "off",
+                "diffuse.samples": 4, "diffuse.denoise": "off"}
+    kept = render_layers(scene, layers, {**settings, "grid.instancing": "on"})
+    flat = render_layers(scene, layers, {**settings, "grid.instancing": "off"})
     assert kept.report["scene"]["grid"]["instances"] == 32
     assert flat.report["scene"]["grid"]["instances"] == 0
-    for name in ("ao_rt", "reflection_rt"):
+    for name in layers:
         differ = np.abs(kept.layers[name] - flat.layers[name]).max(axis=-1) > 1e-4
         assert differ.mean() < 0.01, f"{name}: {differ.mean():.2%} of pixels differ"
     covered = flat.layers["ao_rt"][..., 0] > 0

@@ -22,7 +22,7 @@ from gi_layers.core.raytrace.gpu import GridTextures, trace_rays
 from gi_layers.core.raytrace.grid import GridMemoryError, build, radix_argsort
 from gi_layers.core.raytrace.triangles import Triangles, flatten
 from gi_layers.core.scene import SceneArrays
-from synthetic import aligned_box, translation
+from synthetic import aligned_box, geodesic_sphere, translation
 
 MODES = ("single", "staged")
 EDGE_MARGIN = 1e-4  # barycentric distance from an edge below which float32 may decide either way
@@ -316,19 +316,6 @@ def test_teapot_in_a_stadium():
     assert_matches(hits, expected, min_robust=0.8, label="stadium")
     assert hits.hit[n:].all()  # the ground is everywhere under the far rays
     release(tex)
-
-
-def geodesic_sphere(radius, subdivisions, centre):
-    """A closed sphere of 8 * 4**subdivisions near-equal triangles: an octahedron's faces
-    split in four, again and again, pushed onto the sphere."""
-    e = np.eye(3)
-    tris = np.array([[sx * e[0], sy * e[1], sz * e[2]][:: 1 if sx * sy * sz > 0 else -1]
-                     for sx in (1, -1) for sy in (1, -1) for sz in (1, -1)])
-    for _ in range(subdivisions):
-        a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
-        ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
-        tris = np.concatenate([np.stack(t, 1) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
-    return tris / np.linalg.norm(tris, axis=-1, keepdims=True) * radius + centre
 
 
 def sphere_on_a_floor(half_width=100.0):

@@ -12,9 +12,9 @@ must be finite and in range, and differ from the twin's by no more than the laye
 a pixel (every screen-space method is that sensitive to where its pixels sample), plus
 a small floor. Layers are taken from ``GRAPH.layer_specs``, so a new layer is stressed
 without a change here. The scenes have no lights and a black world, where
-``shadow_rt`` is 1 and ``reflection_rt`` 0 everywhere; every case but the 170 degree
-lens and the single pixel therefore has a *lit twin* too, with three shadow-casting
-lights (sun, area, point) and a grey-blue world, for those two layers.
+``shadow_rt`` is 1 and ``reflection_rt`` and the diffuse light 0 everywhere; every case
+but the 170 degree lens and the single pixel therefore has a *lit twin* too, with three
+shadow-casting lights (sun, area, point) and a grey-blue world, for those layers.
 
 Bad input (NaN or infinite positions, an object with no polygons, no camera) goes
 through the CLI: exit status 2, a one-line message, nothing written.
@@ -239,7 +239,8 @@ TWIN_CASES = ["clip_1e-6_to_1e6", "clip_1e-3_to_1e6", "offset_1e5", "unit_1e-3",
 # The same with lights and a non-black world, for the layers that shade with them (the
 # 170 degree frame is left out for its cost, one pixel for having no neighbourhood).
 LIT_CASES = ["lit_" + name for name in TWIN_CASES if name not in ("fov_170", "resolution_1x1")]
-LIT_LAYERS = ("shadow_rt", "reflection_rt")
+LIT_LAYERS = ("shadow_rt", "reflection_rt", "diffuse_direct", "diffuse_indirect", "gi")
+LIT_SPREAD = {"diffuse_indirect": 0.2}  # the lit frame's 1st to 99th percentile span it must reach (else 0.35)
 
 
 # -- rendering and comparing --------------------------------------------------------------
@@ -342,15 +343,18 @@ def test_a_stressed_scene_renders_like_its_unstressed_twin(layer, name):
 @pytest.mark.parametrize("name", LIT_CASES)
 @pytest.mark.parametrize("layer", LIT_LAYERS)
 def test_a_lit_stressed_scene_renders_like_its_lit_twin(layer, name):
-    """As above, with lights and a world: then the shadow fraction and the mirror colour
-    vary over the frame, on both sides, and must vary alike. The 1st to 99th percentile
-    of the compared pixels span 0.7 to 0.8 of the shadow fraction and 0.65 to 0.9 of
-    each reflected colour channel (the world, the lit floor and its shadows): demanding
-    0.35, neither case can fall back to the unlit one's constant image unnoticed."""
+    """As above, with lights and a world: then the shadow fraction, the mirror colour and
+    the diffuse light vary over the frame, on both sides, and must vary alike. The 1st
+    to 99th percentile of the compared pixels span 0.7 to 0.8 of the shadow fraction,
+    0.65 to 0.9 of each reflected colour channel (the world, the lit floor and its
+    shadows), 1.6 of the direct, 0.3 to 0.37 of the indirect and 1.1 of the diffuse
+    light x colour: demanding 0.35 (0.2 of the indirect), neither case can fall back to
+    the unlit one's constant image unnoticed."""
+    required = LIT_SPREAD.get(layer, 0.35)
     for image in rendered(name):
         mask = compared(image["depth"][..., 0], image["depth"][..., 0])
         low, high = np.percentile(image[layer][mask], [1, 99], axis=0)
-        assert np.all(high - low > 0.35), f"{name}: {layer} nearly constant (1st to 99th percentile {low} .. {high})"
+        assert np.all(high - low > required), f"{name}: {layer} nearly constant (1st to 99th percentile {low} .. {high})"
     assert_like_twin(layer, name)
 
 

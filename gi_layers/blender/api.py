@@ -84,7 +84,7 @@ def write_frame(arrays, names, settings, path: Path, scene, view_layer, frame: i
     report = {**result.report, "extraction_seconds": extraction_seconds, "frame": frame,
               "scene_name": scene.name, "view_layer": view_layer.name, "evaluation": "render",
               "exr": str(path)}
-    channels = output_files.layer_channels(result.layers, result.specs, arrays.view_layer)
+    channels = output_files.layer_channels(result.layers, result.specs, arrays.view_layer, arrays.blender_version)
     output_files.check_output_path(path)
     with output_files.atomic_paths(path, path.with_suffix(".json")) as (exr_tmp, json_tmp):
         output_files.write_multilayer(exr_tmp, channels,
@@ -169,3 +169,11 @@ def render_frames(scene=None, view_layer=None, frames: Iterable[int] | None = No
 def _print_progress(done: int, total: int, frame: int, report: dict) -> None:
     seconds = report["total_seconds"] + report["extraction_seconds"]
     print(progress_line(done, total, frame, seconds), file=sys.stdout, flush=True)
+    for line in warning_lines(report):
+        print(f"GI Layers: warning: {line}", file=sys.stderr, flush=True)
+
+
+def warning_lines(report: dict) -> list[str]:
+    """The frame's warnings (the report's ``warnings``: e.g. screen-space AO that cannot
+    see most of its hemisphere), each naming the frame."""
+    return [f"frame {report['frame']}: {line}" for line in report.get("warnings", ())]

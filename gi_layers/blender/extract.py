@@ -21,7 +21,8 @@ import numpy as np
 from ..core.camera import Camera, orthonormal_frame
 from ..core.errors import GILayersError, SceneError
 from ..core.scene import (AREA_SHAPES, LIGHT_TYPES, VISIBLE_CAMERA, VISIBLE_DIFFUSE, VISIBLE_GLOSSY, VISIBLE_SHADOW,
-                          VISIBLE_TRANSMISSION, InstanceShading, Lights, MeshArrays, SceneArrays, build_mesh)
+                          VISIBLE_TRANSMISSION, InstanceShading, LightPaths, Lights, MeshArrays, SceneArrays, WorldMap,
+                          build_mesh)
 
 GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
 NO_SURFACE_TYPES = {"CURVES", "POINTCLOUD", "VOLUME", "GREASEPENCIL", "GPENCIL"}
@@ -354,8 +355,27 @@ GLASS_TRANSMISSION = 0.5  # a Principled BSDF at or above this transmission coun
 def add_lights_and_shading(depsgraph, arrays: SceneArrays) -> None:
     """Fill ``arrays.lights``, ``instance_shading`` and ``world_color`` from ``depsgraph``."""
     arrays.lights = lights_from_depsgraph(depsgraph, arrays.camera.world_to_camera())
-    arrays.instance_shading = shading_of_instances(depsgraph, arrays.instance_names)
-    arrays.world_color = world_color(depsgraph.scene.world)
+    approximate: dict[str, list[str]] = {}
+    arrays.instance_shading = shading_of_instances(depsgraph, arrays.instance_names, approximate)
+    arrays.world_color = world_color(depsgraph.scene.world, approximate)
+    arrays.world_map = world_map(depsgraph.scene.world, approximate)
+    if approximate:
+        arrays.notes["approximate_materials"] = approximate
+    arrays.light_paths = light_paths(depsgraph.scene)
+    arrays.blender_version = tuple(bpy.app.version)
+
+
+def light_paths(scene) -> LightPaths:
+    """The scene's Cycles Light Paths settings (Blender's defaults where Cycles' own
+    settings are not there, as in a build without Cycles)."""
+    cycles = getattr(scene, "cycles", None)
+    defaults = LightPaths()
+    read = lambda name, default: getattr(cycles, name, default) if cycles is not None else default
+    return LightPaths(diffuse_bounces=int(read("diffuse_bounces", defaults.diffuse_bounces)),
+                      max_bounces=int(read("max_bounces", defaults.max_bounces)),
+                      clamp_direct=float(read("sample_clamp_direct", defaults.clamp_direct)),
+                      clamp_indirect=float(read("sample_clamp_indirect", defaults.clamp_indirect)),
+                      min_light_bounces=int(read("min_light_bounces", defaults.min_light_bounces)))
 
 
 def lights_from_depsgraph(depsgraph, world_to_camera: np.ndarray) -> Lights:
@@ -405,8 +425,10 @@ def lights_from_depsgraph(depsgraph, world_to_camera: np.ndarray) -> Lights:
     )
 
 
-def shading_of_instances(depsgraph, instance_names: list[str]) -> InstanceShading:
-    """Albedo, emission and glass IOR of each instance's object, from its first material."""
+def shading_of_instances(depsgraph, instance_names: list[str], approximate: dict | None = None) -> InstanceShading:
+    """Albedo, emission and glass IOR of each instance's object, from its first material.
+    ``approximate`` (if given) gets, per reason a material is read approximately, the
+    objects it affects (``material_approximations``)."""
     by_name: dict[str, tuple] = {}
     for name in dict.fromkeys(instance_names):
         ob = bpy.data.objects.get(name)
@@ -415,7 +437,12 @@ def shading_of_instances(depsgraph, instance_names: list[str]) -> InstanceShadin
             ob = ob.evaluated_get(depsgraph)
             slots = [slot.material for slot in ob.material_slots if slot.material is not None]
             material = slots[0] if slots else None
+            if approximate is not None and len({slot.material for slot in ob.material_slots}) > 1:
+                approximate.setdefault("several materials: the first is read", []).append(name)
         by_name[name] = material_shading(material)
+        if approximate is not None:
+            for reason in material_approximations(material):
+                approximate.setdefault(reason, []).append(name)
     table = [by_name[name] for name in instance_names]
     return InstanceShading(
         albedo=np.array([t[0] for t in table], np.float32).reshape(-1, 3),
@@ -447,6 +474,45 @@ def material_shading(material) -> tuple:
     if socket is None or not socket.is_linked:
         return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0  # Cycles renders an empty surface black
     return _shader_shading(socket.links[0].from_node, 0)
+
+
+COLOUR_INPUTS = ("Base Color", "Color", "Emission Color", "Emission", "Emission Strength", "Strength",
+                 "Metallic", "Transmission Weight", "Transmission")
+
+
+def material_approximations(material) -> list[str]:
+    """Why the colour layers read ``material`` only approximately (none: exactly): inputs
+    driven by textures or other nodes read as their unlinked values, the specular layer
+    of a Principled BSDF and shaders without a diffuse colour of their own are not
+    carried by diffuse paths, glass ends them."""
+    if material is None:
+        return []
+    tree = material.node_tree if _uses_nodes(material) else None
+    socket = _output_socket(tree, "OUTPUT_MATERIAL") if tree is not None else None
+    if socket is None or not socket.is_linked:
+        return []
+    reasons, stack, seen = [], [socket.links[0].from_node], set()
+    while stack:
+        node = stack.pop()
+        if node.name in seen:
+            continue
+        seen.add(node.name)
+        if any(s.is_linked for s in node.inputs if s.name in COLOUR_INPUTS):
+            reasons.append("colour, emission or weights from a texture or node: read as the unlinked value")
+        glass = node.type == "BSDF_GLASS" or (
+            node.type == "BSDF_PRINCIPLED" and _value(node, "Transmission Weight", "Transmission") >= GLASS_TRANSMISSION)
+        if glass:
+            reasons.append("glass-like: diffuse paths end there")
+        elif node.type == "BSDF_PRINCIPLED":
+            reasons.append("Principled BSDF: its diffuse colour is read without the share its specular layer takes "
+                           "(a few % brighter than Cycles' Diffuse Color), and the layer is not carried by bounces")
+        elif node.type in ("ADD_SHADER", "MIX_SHADER"):
+            stack += [s.links[0].from_node for s in node.inputs if s.type == "SHADER" and s.is_linked]
+            if node.type == "MIX_SHADER" and node.inputs[0].is_linked:
+                reasons.append("mix factor from a node: read as 0.5")
+        elif node.type not in ("BSDF_DIFFUSE", "EMISSION"):
+            reasons.append(f"{node.bl_label or node.type}: read as black (no diffuse colour)")
+    return list(dict.fromkeys(reasons))
 
 
 def _value(node, *names, default=0.0):
@@ -494,8 +560,12 @@ def _shader_shading(node, depth: int) -> tuple:
     return black, black, 0.0  # glossy, translucent, ...: no diffuse colour of their own
 
 
-def world_color(world) -> tuple:
-    """The world's uniform background colour (Background node colour x strength)."""
+def world_color(world, approximate: dict | None = None) -> tuple:
+    """The world's uniform background colour (Background node colour x strength). What
+    it reads only approximately goes to ``approximate`` under ``WORLD``: a world shader
+    other than a Background node (read as black), a colour or strength from another node
+    than an Environment Texture (read as the unlinked value)."""
+    note = (lambda reason: approximate.setdefault(reason, []).append(WORLD)) if approximate is not None else (lambda r: None)
     if world is None:
         return (0.0, 0.0, 0.0)
     tree = world.node_tree if _uses_nodes(world) else None
@@ -505,6 +575,92 @@ def world_color(world) -> tuple:
     if not socket.is_linked:
         return (0.0, 0.0, 0.0)
     node = socket.links[0].from_node
-    if node.type == "BACKGROUND":
-        return tuple(np.array(_value(node, "Color", default=(0.0, 0.0, 0.0))) * _value(node, "Strength", default=1.0))
-    return (0.0, 0.0, 0.0)
+    if node.type != "BACKGROUND":
+        note(f"world shader {node.bl_label or node.type}: read as black")
+        return (0.0, 0.0, 0.0)
+    colour, strength = node.inputs.get("Color"), node.inputs.get("Strength")
+    if colour is not None and colour.is_linked and colour.links[0].from_node.type != "TEX_ENVIRONMENT":
+        note(f"world colour from {colour.links[0].from_node.bl_label or 'a node'}: read as its unlinked value")
+    if strength is not None and strength.is_linked:
+        note("world strength from a node: read as its unlinked value")
+    return tuple(np.array(_value(node, "Color", default=(0.0, 0.0, 0.0))) * _value(node, "Strength", default=1.0))
+
+
+WORLD = "World"  # what ``approximate`` names the world by
+LINEAR_SPACES = ("Linear", "Linear Rec.709", "Non-Color", "Linear CIE-XYZ E")
+
+
+def world_map(world, approximate: dict | None = None):
+    """The world's Environment Texture, when its Background's colour is one
+    (equirectangular, its image's pixels in linear colour x the Background's strength,
+    turned by a Mapping node's rotation on its vector); None otherwise. What it reads
+    only approximately goes to ``approximate`` under ``WORLD``."""
+    if world is None or not _uses_nodes(world) or world.node_tree is None:
+        return None
+    socket = _output_socket(world.node_tree, "OUTPUT_WORLD")
+    if socket is None or not socket.is_linked or socket.links[0].from_node.type != "BACKGROUND":
+        return None
+    background = socket.links[0].from_node
+    colour = background.inputs.get("Color")
+    if colour is None or not colour.is_linked or colour.links[0].from_node.type != "TEX_ENVIRONMENT":
+        return None
+    node = colour.links[0].from_node
+    note = (lambda reason: approximate.setdefault(reason, []).append(WORLD)) if approximate is not None else (lambda r: None)
+    if node.image is None or not node.image.has_data and not _load(node.image):
+        note("environment texture without an image: read as black")
+        return WorldMap(np.zeros((1, 1, 3), np.float32), name="")
+    if node.projection != "EQUIRECTANGULAR":
+        note(f"environment texture projection {node.projection}: read as equirectangular")
+    image = node.image
+    w, h = image.size
+    pixels = np.empty(w * h * 4, np.float32)
+    image.pixels.foreach_get(pixels)
+    rgb = pixels.reshape(h, w, 4)[..., :3]
+    # Blender keeps float images in scene-linear colour; byte images keep their
+    # encoding, which for sRGB is undone here (IEC 61966-2-1).
+    space = image.colorspace_settings.name
+    if not image.is_float and space == "sRGB":
+        rgb = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4).astype(np.float32)
+    elif not image.is_float and space not in LINEAR_SPACES:
+        note(f"environment image colour space {space!r}: read as linear Rec. 709")
+    strength = float(_value(background, "Strength", default=1.0))
+    return WorldMap(np.maximum(rgb * strength, 0.0), _map_rotation(node, note), name=image.name)
+
+
+def _load(image) -> bool:
+    """Make sure an image's pixels are loaded (a file image loads on first access)."""
+    try:
+        image.pixels[0]
+    except (IndexError, RuntimeError):
+        return False
+    return image.has_data
+
+
+def _map_rotation(node, note) -> np.ndarray:
+    """World to texture directions: a Mapping node's rotation on the vector (Point or
+    Vector type, Euler XYZ), identity without one; anything else on the vector is read
+    as no mapping."""
+    vector = node.inputs.get("Vector")
+    if vector is None or not vector.is_linked:
+        return np.eye(3)
+    mapping = vector.links[0].from_node
+    if mapping.type == "TEX_COORD" and vector.links[0].from_socket.name == "Generated":
+        return np.eye(3)  # the world's Generated coordinate is the direction itself
+    if mapping.type != "MAPPING" or mapping.vector_type not in ("POINT", "VECTOR"):
+        note("environment texture vector from a node other than a Mapping node: read as unmapped")
+        return np.eye(3)
+    inputs = {socket.name: socket for socket in mapping.inputs}
+    if any(inputs[name].is_linked for name in ("Location", "Rotation", "Scale") if name in inputs
+           and name != "Vector") or (inputs["Vector"].is_linked and not (
+               inputs["Vector"].links[0].from_node.type == "TEX_COORD"
+               and inputs["Vector"].links[0].from_socket.name == "Generated")):
+        note("environment mapping driven by nodes or other coordinates: read as its rotation of the direction")
+    scale = np.array(inputs["Scale"].default_value) if "Scale" in inputs else np.ones(3)
+    location = np.array(inputs["Location"].default_value) if "Location" in inputs else np.zeros(3)
+    if not np.allclose(scale, scale[0]) or scale[0] <= 0 or (mapping.vector_type == "POINT" and np.any(location != 0)):
+        note("environment mapping with a location or a non-uniform or negative scale: only its rotation is read")
+    x, y, z = inputs["Rotation"].default_value if "Rotation" in inputs else (0.0, 0.0, 0.0)
+    rx = np.array([[1, 0, 0], [0, np.cos(x), -np.sin(x)], [0, np.sin(x), np.cos(x)]])
+    ry = np.array([[np.cos(y), 0, np.sin(y)], [0, 1, 0], [-np.sin(y), 0, np.cos(y)]])
+    rz = np.array([[np.cos(z), -np.sin(z), 0], [np.sin(z), np.cos(z), 0], [0, 0, 1]])
+    return rz @ ry @ rx  # Blender's XYZ Euler: X first

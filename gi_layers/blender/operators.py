@@ -76,6 +76,8 @@ class GI_LAYERS_OT_render(bpy.types.Operator):
         except GILayersError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
+        for report in reports:
+            self._warn(report)
         self.report({"INFO"}, f"GI Layers: {len(reports)} frame(s) written to {job.folder}")
         return {"FINISHED"}
 
@@ -95,6 +97,11 @@ class GI_LAYERS_OT_render(bpy.types.Operator):
         wm.modal_handler_add(self)
         self._status(context, "starting")
         return {"RUNNING_MODAL"}
+
+    def _warn(self, report: dict) -> None:
+        """A frame's warnings in Blender's report (the status bar and Info editor)."""
+        for line in api.warning_lines(report):
+            self.report({"WARNING"}, f"GI Layers: {line}")
 
     def _status(self, context, text: str | None) -> None:
         if context.workspace is not None:
@@ -130,6 +137,7 @@ class GI_LAYERS_OT_render(bpy.types.Operator):
             self._finish(context, True)
             raise
         self._reports.append(report)
+        self._warn(report)
         self._done += 1
         context.window_manager.progress_update(self._done)
         self._status(context, f"frame {frame} took {report['total_seconds'] + report['extraction_seconds']:.2f} s")

@@ -116,7 +116,7 @@ def _settings_class():
             name="Denoise", default="PRESET",
             items=[("PRESET", "Preset", "the preset's denoiser", 0)]
             + [(m.upper(), m.title(), DENOISE_HELP[m], i + 1) for i, m in enumerate(denoise.MODES)],
-            description="Denoiser of the ray-traced layers (RT AO, shadows, reflections)"),
+            description="Denoiser of the ray-traced layers (RT AO, shadows, reflections, diffuse light)"),
         "output_directory": bpy.props.StringProperty(
             name="Folder", subtype="DIR_PATH", default="//gilayers/", options={"PATH_SUPPORTS_BLEND_RELATIVE"},
             description="Where each frame's multilayer EXR and JSON report are written "
@@ -125,7 +125,7 @@ def _settings_class():
     for name in extra_layers():
         spec = graph.layer_specs[name]
         annotations[f"layer_{name}"] = bpy.props.BoolProperty(
-            name=" ".join(w.upper() if w in ("rt", "ao") else w.title() for w in name.split("_")),
+            name=" ".join(w.upper() if w in ("rt", "ao", "gi") else w.title() for w in name.split("_")),
             description=spec.description, default=False)
     return type("GILayersSettings", (bpy.types.PropertyGroup,), {"__annotations__": annotations,
                                                                  "__doc__": "GI Layers settings of a view layer"})

@@ -20,6 +20,7 @@ from ..core import output_files
 from ..core.errors import GILayersError
 from ..core.graph import LayerSpec
 from ..core.passes import GRAPH
+from ..core.passes.diffuse import DIFFUSE_SPECS
 
 AO_SPEC = LayerSpec("ao", "AO", ("V",), "Cycles' Ambient Occlusion pass (one channel)")
 REFERENCE_SPECS = (GRAPH.layer_specs["depth"], GRAPH.layer_specs["normal"], AO_SPEC)
@@ -183,3 +184,29 @@ def render_specular_reference(scene, view_layer, samples: int, seed: int = 0, bo
                                                          + rgb(("TransInd", "Transmission Indirect"))))
     return np.asarray(total, np.float32), {"engine": "CYCLES", "samples": samples, "seed": seed,
                                            "bounces": bounces, "blender": bpy.app.version_string}
+
+
+# Cycles' passes the diffuse layers mean, by layer: their names in Blender 4.x and 5.x.
+DIFFUSE_PASSES = {spec.name: (spec.exr_pass_blender_4, spec.exr_pass) for spec in DIFFUSE_SPECS
+                  if spec.exr_pass_blender_4}
+
+
+def render_diffuse_reference(scene, view_layer, samples: int, seed: int = 0) -> tuple[dict, dict]:
+    """Cycles' Diffuse Direct, Indirect and Color passes with the scene's bounces and
+    clamps (caustics off, as ``configure_cycles`` sets: they are glossy paths, which
+    diffuse-only scenes have none of), under the diffuse layers' names: ((H, W, 3)
+    float32 by name, report)."""
+    max_bounces = scene.cycles.max_bounces  # configure_cycles turns bounces off for the AO passes
+    configure_cycles(scene, view_layer, samples, None, seed)
+    scene.cycles.max_bounces = max_bounces
+    for name in DIFFUSE_PASSES:
+        setattr(view_layer, f"use_pass_{name}", True)
+    channels, seconds = render_channels(scene, view_layer)
+    vl = view_layer.name
+    layers = {name: np.stack([_find(channels, vl, names, c) for c in "RGB"], axis=-1).astype(np.float32)
+              for name, names in DIFFUSE_PASSES.items()}
+    cycles = scene.cycles
+    return layers, {"engine": "CYCLES", "samples": samples, "seed": seed, "render_seconds": seconds,
+                    "diffuse_bounces": cycles.diffuse_bounces, "max_bounces": cycles.max_bounces,
+                    "clamp_direct": cycles.sample_clamp_direct, "clamp_indirect": cycles.sample_clamp_indirect,
+                    "blender": bpy.app.version_string}

@@ -36,6 +36,9 @@ from . import api, oidn, properties
 from .extract import extract_view_layers, is_extraction, remove_evaluation_copies
 
 GROUP_PREFIX = "GI Layers"
+# The warnings of each view layer's current frame (its report's "warnings"), keyed by
+# its settings' address, for the panel to show; a session's state, not saved.
+_WARNINGS: dict[int, list[str]] = {}
 AO_SOCKET = "AO"
 SOCKET_TYPES = {1: "NodeSocketFloat", 3: "NodeSocketVector", 4: "NodeSocketColor"}
 
@@ -78,6 +81,8 @@ def render_pre(scene, _depsgraph=None) -> None:
         except BaseException as exc:
             _fail(scene, [view_layer], frame, exc)
             continue
+        for line in report.get("warnings", ()):
+            print(f"GI Layers: warning: view layer {view_layer.name!r}, frame {frame}: {line}", file=sys.stderr, flush=True)
         if bpy.app.background:
             print(f"GI Layers: frame {frame} {view_layer.name}: {', '.join(report['layers'])} "
                   f"in {time.perf_counter() - t1 + extraction_seconds:.2f} s", flush=True)
@@ -150,7 +155,9 @@ def _output_node(group):
 
 def update_group(view_layer, report: dict) -> None:
     """Point the group's Image at ``report``'s EXR and give the group one output per
-    layer: ``AO`` (the chosen method) first, then each layer under its EXR pass name."""
+    layer: ``AO`` (the chosen method) first, then each layer under its EXR pass name.
+    The report's warnings become the ones the panel shows (``warnings``)."""
+    _WARNINGS[view_layer.gi_layers.as_pointer()] = list(report.get("warnings", ()))
     group = ensure_group(view_layer)
     image_node = _image_node(group)
     path = report["exr"]
@@ -168,9 +175,10 @@ def update_group(view_layer, report: dict) -> None:
     wanted = []  # (socket name, EXR pass, channel count)
     for name in report["layers"]:
         spec = specs[name]
+        exr_pass = spec.exr_pass_in(bpy.app.version)  # as Cycles names that pass in this Blender
         if name == view_layer.gi_layers.ao_method:
-            wanted.append((AO_SOCKET, spec.exr_pass, len(spec.channels)))
-        wanted.append((spec.exr_pass, spec.exr_pass, len(spec.channels)))
+            wanted.append((AO_SOCKET, exr_pass, len(spec.channels)))
+        wanted.append((exr_pass, exr_pass, len(spec.channels)))
     outputs = [item for item in group.interface.items_tree if getattr(item, "in_out", None) == "OUTPUT"]
     for item in outputs:
         if item.name not in {w[0] for w in wanted}:
@@ -193,6 +201,12 @@ def update_group(view_layer, report: dict) -> None:
         target = output_node.inputs[socket_name]
         if not any(link.from_socket == source for link in target.links):
             group.links.new(source, target)
+
+
+def warnings(settings) -> list[str]:
+    """The warnings of the frame whose layers the view layer's node shows (``settings``:
+    its ``gi_layers``), for the panel."""
+    return _WARNINGS.get(settings.as_pointer(), [])
 
 
 def compositor_tree(scene, create: bool = True):

@@ -6,9 +6,23 @@ tests can draw it into a recording layout and check that every setting is shown.
 
 from __future__ import annotations
 
+import textwrap
+
 import bpy
 
-from . import classes, properties
+from . import classes, properties, render_integration
+
+WARNING_COLUMNS = 60  # characters of a warning per line of the panel
+
+
+def draw_warnings(layout, lines: list[str]) -> None:
+    """The current frame's warnings (its report's), wrapped to the panel's width."""
+    if not lines:
+        return
+    col = layout.column(align=True)
+    for line in lines:
+        for i, part in enumerate(textwrap.wrap(line, WARNING_COLUMNS)):
+            col.label(text=part, icon="ERROR" if i == 0 else "BLANK1")
 
 
 def draw_settings(layout, settings, scene) -> None:
@@ -51,6 +65,7 @@ def draw_settings(layout, settings, scene) -> None:
     layout.prop(settings, "output_directory")
     if settings.enabled and not scene.render.use_lock_interface:
         layout.label(text="Render > Lock Interface is off: rendering from the UI may be unsafe", icon="ERROR")
+    draw_warnings(layout, render_integration.warnings(settings))
 
     col = layout.column(align=True)
     col.operator("gi_layers.render", text="Render Layers Now", icon="RENDER_STILL")

@@ -199,8 +199,11 @@ def data_texture(size: tuple[int, ...], components: int, data: bytes | None = No
     return tex
 
 
-def fullscreen(fragment: str, target, textures: dict | None = None, uniforms: dict | None = None) -> None:
-    """Run ``fragment`` once per pixel of framebuffer ``target``.
+def fullscreen(fragment: str, target, textures: dict | None = None, uniforms: dict | None = None,
+               region: tuple[int, int, int, int] | None = None) -> None:
+    """Run ``fragment`` once per pixel of framebuffer ``target``, or only for the pixels
+    of ``region`` (x, y, width, height; the scissor box: pixel coordinates stay the
+    target's).
 
     ``textures`` maps sampler names to textures (bound to units 0, 1, ...);
     ``uniforms`` maps uniform names to values (numbers, tuples, numpy matrices, which
@@ -228,7 +231,14 @@ def fullscreen(fragment: str, target, textures: dict | None = None, uniforms: di
         vao = _fullscreen_vaos[fragment] = ctx.vertex_array(prog, [])
     target.use()
     ctx.viewport = (0, 0, *target.size)
-    vao.render(ctx.TRIANGLES, vertices=3)
+    if region is None:
+        vao.render(ctx.TRIANGLES, vertices=3)
+        return
+    ctx.scissor = region
+    try:
+        vao.render(ctx.TRIANGLES, vertices=3)
+    finally:
+        ctx.scissor = None
 
 
 def rows_for(count: int, row_bits: int) -> int:

@@ -10,7 +10,7 @@ own copy (``shader_source`` refuses a file that defines one of these names itsel
 
 from __future__ import annotations
 
-from .scene import LIGHT_TYPES, VISIBLE_CAMERA, VISIBLE_GLOSSY, VISIBLE_SHADOW, VISIBLE_TRANSMISSION
+from .scene import LIGHT_TYPES, VISIBLE_CAMERA, VISIBLE_DIFFUSE, VISIBLE_GLOSSY, VISIBLE_SHADOW, VISIBLE_TRANSMISSION
 
 # Row-packed data textures (gl.row_texture): 2^bits items to a row, so arrays of millions
 # of items fit the texture size limit. The grid's references and leaf cells are one texel
@@ -41,6 +41,8 @@ MESH_CELL_TEXELS = 3
 MESH_ROW_BITS = 10
 # What mirror rays shade a hit with: 2 texels per scene instance (passes/reflections.py).
 SHADING_ROW_BITS = 10
+# Emitting triangles (raytrace/emitters.py), three texels each.
+EMITTER_ROW_BITS = 10
 
 # The staged traversal's ray states (the seed's): still traversing, waiting at a cell
 # with triangles to test, missed the grid, hit something, left the grid without a hit.
@@ -48,6 +50,12 @@ RAY_ACTIVE, RAY_WAIT, RAY_DEAD, RAY_INACTIVE, RAY_OVERFLOW = range(5)
 
 # One light is this many RGBA32F texels (raytrace/lights.py packs them, lights.glsl reads).
 LIGHT_TEXELS = 6
+
+# GTAO (passes/gtao.py): levels of its depth pyramid (passes/gtao_depth.py), and the side
+# of the square tile of per-pixel slice rotations and step offsets, which its denoiser's
+# kernel spans exactly (ao/gtao.frag, ao/gtao_denoise.frag).
+GTAO_DEPTH_MIPS = 5
+GTAO_NOISE_PERIOD = 4
 
 
 def _uint(value: int) -> str:
@@ -69,14 +77,17 @@ SHADER_DEFINES: dict[str, str] = {
     "MESH_CELL_TEXELS": str(MESH_CELL_TEXELS),
     "MESH_ROW_BITS": str(MESH_ROW_BITS),
     "SHADING_ROW_BITS": str(SHADING_ROW_BITS),
+    "EMITTER_ROW_BITS": str(EMITTER_ROW_BITS),
     **{f"RAY_{name}": str(value) for name, value in
        (("ACTIVE", RAY_ACTIVE), ("WAIT", RAY_WAIT), ("DEAD", RAY_DEAD), ("INACTIVE", RAY_INACTIVE),
         ("OVERFLOW", RAY_OVERFLOW))},
-    # The visibility bits the shaders' rays test (no diffuse-bounce rays are traced yet).
+    # The visibility bits the shaders' rays test.
     **{f"RAY_VISIBLE_{name}": _uint(bit) for name, bit in
-       (("CAMERA", VISIBLE_CAMERA), ("SHADOW", VISIBLE_SHADOW), ("GLOSSY", VISIBLE_GLOSSY),
+       (("CAMERA", VISIBLE_CAMERA), ("SHADOW", VISIBLE_SHADOW), ("DIFFUSE", VISIBLE_DIFFUSE), ("GLOSSY", VISIBLE_GLOSSY),
         ("TRANSMISSION", VISIBLE_TRANSMISSION))},
     "LIGHT_TEXELS": str(LIGHT_TEXELS),
+    "GTAO_DEPTH_MIPS": str(GTAO_DEPTH_MIPS),
+    "GTAO_NOISE_PERIOD": str(GTAO_NOISE_PERIOD),
     **{f"LIGHT_{kind}": str(index) for index, kind in enumerate(LIGHT_TYPES)},
 }
 

@@ -26,13 +26,22 @@ class LayerSpec:
     """A user-facing layer and how it is stored in a multilayer EXR.
 
     ``exr_pass`` is the pass name Blender shows as a compositor socket; ``channels``
-    are its channel suffixes (``ViewLayer.<exr_pass>.<channel>``).
+    are its channel suffixes (``ViewLayer.<exr_pass>.<channel>``). A layer with the
+    meaning of a Cycles pass takes Cycles' name, which Blender 4.x wrote short
+    (``exr_pass_blender_4``: "DiffDir" for 5.x's "Diffuse Direct").
     """
 
     name: str
     exr_pass: str
     channels: tuple[str, ...]
     description: str
+    exr_pass_blender_4: str = ""
+
+    def exr_pass_in(self, blender_version: tuple | None) -> str:
+        """The pass name in files for that Blender version (None: the newest)."""
+        if self.exr_pass_blender_4 and blender_version is not None and tuple(blender_version) < (5, 0, 0):
+            return self.exr_pass_blender_4
+        return self.exr_pass
 
 
 INPUT_PREFIX = "input:"
@@ -64,6 +73,7 @@ class Frame:
     resources: dict = field(default_factory=dict)
     gpu: GLObjects = field(default_factory=GLObjects)
     notes: dict = field(default_factory=dict)  # counts for the report (e.g. skipped instances)
+    warnings: dict = field(default_factory=dict)  # topic -> one line for the user (the report's warnings)
     inputs: dict = field(default_factory=dict)  # name -> caller's array (see INPUTS), checked
     # Layers the caller asked for: a pass making several may leave out the others.
     requested: frozenset = frozenset()

@@ -236,13 +236,16 @@ def write_multilayer(path: str | os.PathLike, channels: dict[str, np.ndarray], m
         raise OutputError(f"cannot write {path}: {error}")
 
 
-def layer_channels(layers: dict[str, np.ndarray], specs, view_layer: str) -> dict[str, np.ndarray]:
-    """Name each layer's channels the Blender way, in the specs' order."""
+def layer_channels(layers: dict[str, np.ndarray], specs, view_layer: str,
+                   blender_version: tuple | None = None) -> dict[str, np.ndarray]:
+    """Name each layer's channels the Blender way (that version's pass names), in the
+    specs' order."""
     channels = {}
     for spec in specs:
         data = layers[spec.name]
+        exr_pass = spec.exr_pass_in(blender_version)
         for i, suffix in enumerate(spec.channels):
-            channels[f"{view_layer}.{spec.exr_pass}.{suffix}"] = data[..., i]
+            channels[f"{view_layer}.{exr_pass}.{suffix}"] = data[..., i]
     return channels
 
 

@@ -85,7 +85,7 @@ def render_layers(scene: SceneArrays, layers: Sequence[str], settings: dict | No
     report = {
         "layers": {
             spec.name: {
-                "channels": [f"{scene.view_layer}.{spec.exr_pass}.{c}" for c in spec.channels],
+                "channels": [f"{scene.view_layer}.{spec.exr_pass_in(scene.blender_version)}.{c}" for c in spec.channels],
                 "description": spec.description,
             }
             for spec in plan.layers
@@ -99,6 +99,8 @@ def render_layers(scene: SceneArrays, layers: Sequence[str], settings: dict | No
         "settings": {p.name: p.values(frame) for p in plan.passes if p.parameters},
         "ao_distance": frame.ao_distance,
     }
+    if frame.warnings:
+        report["warnings"] = list(frame.warnings.values())
     if used_inputs:
         report["inputs"] = {name: {"shape": list(image.shape)} for name, image in used_inputs.items()}
     return RenderResult(outputs, plan.layers, report)

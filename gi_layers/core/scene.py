@@ -171,6 +171,12 @@ class Lights:
     def count(self) -> int:
         return int(self.kind.shape[0])
 
+    def subset(self, which: np.ndarray) -> "Lights":
+        """The lights where ``which`` (a boolean row mask) is true."""
+        names = self.names if len(self.names) == self.count else [f"light {i}" for i in range(self.count)]
+        return Lights(**{name: getattr(self, name)[which] for name in self.FIELDS},
+                      names=[n for n, keep in zip(names, which, strict=True) if keep])
+
     @classmethod
     def empty(cls) -> "Lights":
         return cls.of([])
@@ -231,6 +237,68 @@ class InstanceShading:
                 raise SceneError(f"an instance has a NaN or infinite {name}")
 
 
+@dataclass
+class WorldMap:
+    """An equirectangular Environment Texture world, as Cycles maps it: a world
+    direction d (Z up), turned by ``world_to_map`` (a Mapping node's rotation), is at
+    u = 1/2 - atan2(d_y, d_x) / 2 pi, v = 1 - acos(d_z) / pi; ``radiance`` is colour x
+    strength, row 0 at v = 0 (the bottom, as Blender stores images), read with
+    bilinear interpolation (the node's Linear)."""
+
+    radiance: np.ndarray  # (H, W, 3) float32
+    world_to_map: np.ndarray = field(default_factory=lambda: np.eye(3))  # (3, 3) float64
+    name: str = ""
+
+    def __post_init__(self):
+        self.radiance = np.ascontiguousarray(np.asarray(self.radiance, np.float32).reshape(
+            np.shape(self.radiance)[0], np.shape(self.radiance)[1], 3))
+        self.world_to_map = np.asarray(self.world_to_map, np.float64).reshape(3, 3)
+        if not np.isfinite(self.radiance).all():
+            raise SceneError(f"the world's image {self.name!r} has NaN or infinite pixels")
+        if (self.radiance < 0).any():
+            raise SceneError(f"the world's image {self.name!r} has negative pixels")
+        if min(self.radiance.shape[:2]) < 1:
+            raise SceneError(f"the world's image {self.name!r} is empty")
+
+
+@dataclass(frozen=True)
+class LightPaths:
+    """The Cycles Light Paths settings the path-traced layers follow (Blender's defaults).
+
+    ``clamp_direct`` / ``clamp_indirect``: Cycles' sample clamps (0: none) on the sum of
+    a contribution's components, for light found at the first hit and after it.
+    ``min_light_bounces``: Cycles' Min Light Bounces, the hits after the first that
+    Russian roulette leaves alone.
+    """
+
+    diffuse_bounces: int = 4
+    max_bounces: int = 12
+    clamp_direct: float = 0.0
+    clamp_indirect: float = 10.0
+    min_light_bounces: int = 0
+
+    def __post_init__(self):
+        for name in ("diffuse_bounces", "max_bounces", "min_light_bounces"):
+            if int(getattr(self, name)) < 0:
+                raise SceneError(f"light paths: {name} must not be negative")
+        for name in ("clamp_direct", "clamp_indirect"):
+            value = float(getattr(self, name))
+            if not (np.isfinite(value) and value >= 0):
+                raise SceneError(f"light paths: {name} must be finite and not negative, got {value}")
+
+    @property
+    def roulette_from(self) -> int:
+        """The first hit (0: the camera's) at which a path may end by Russian roulette:
+        Cycles plays it once a path's bounce count exceeds Min Light Bounces + 1."""
+        return int(self.min_light_bounces) + 2
+
+    @property
+    def diffuse_vertices(self) -> int:
+        """Surfaces after the first that a diffuse path samples lights at: Cycles ends a
+        path at whichever of the diffuse and the total bounce limits comes first."""
+        return int(min(self.diffuse_bounces, self.max_bounces))
+
+
 DEFAULT_ALBEDO = 0.8  # Cycles shades an object without a material as a grey 0.8 diffuse surface
 
 
@@ -268,6 +336,12 @@ class SceneArrays:
     lights: Lights = field(default_factory=Lights.empty)
     instance_shading: InstanceShading | None = None
     world_color: tuple = (0.0, 0.0, 0.0)
+    # An Environment Texture world replaces the uniform colour where it is given.
+    world_map: WorldMap | None = None
+    light_paths: LightPaths = field(default_factory=LightPaths)
+    # The Blender the scene came from (None: the newest): layers with a Cycles pass's
+    # meaning take that version's pass names (LayerSpec.exr_pass_in).
+    blender_version: tuple | None = None
 
     def __post_init__(self):
         self.instance_mesh = np.asarray(self.instance_mesh, dtype=np.int32).reshape(-1)

@@ -2,13 +2,16 @@
 
 from ..graph import PassGraph
 from .depth_darkening import ColorDarkenedPass, DepthDarkeningPass
+from .diffuse import DiffusePass
 from .gbuffer import DepthLayerPass, GBufferPass, NormalLayerPass
 from .gtao import GTAOPass
+from .guard_band import GuardBandPass
 from .hbao import HBAOPass
+from .offscreen import ScreenVisibilityPass
 from .raytrace import AORTPass, GridPass, SurfacesPass
 from .reflections import ReflectionRTPass
 from .shadows import ShadowRTPass
 from .ssao import SSAOPass
 
-GRAPH = PassGraph([GBufferPass, DepthLayerPass, NormalLayerPass, SSAOPass, HBAOPass, DepthDarkeningPass, ColorDarkenedPass, GTAOPass,
-                   GridPass, SurfacesPass, AORTPass, ShadowRTPass, ReflectionRTPass])
+GRAPH = PassGraph([GBufferPass, DepthLayerPass, NormalLayerPass, ScreenVisibilityPass, GuardBandPass, SSAOPass, HBAOPass, DepthDarkeningPass, ColorDarkenedPass, GTAOPass,
+                   GridPass, SurfacesPass, AORTPass, ShadowRTPass, ReflectionRTPass, DiffusePass])

@@ -14,7 +14,9 @@ import numpy as np
 
 from .. import gl
 from ..gl_objects import GLObjects
+from ..camera import PixelWindow
 from ..graph import Frame, LayerSpec, Pass
+from ..params import Param, PassSettings
 from ..readback import gbuffer_pixels, place_in_output
 from ..scene import VISIBLE_CAMERA
 from .mesh_uploads import UPLOADS, MeshUpload
@@ -53,30 +55,46 @@ def instance_records(instance_to_camera: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class GBuffer:
     """View-space shading normals (RGBA32F, xyz) and planar depth (R32F, 0 where no
-    surface is hit) of ``size`` pixels, and the framebuffer that draws both."""
+    surface is hit) of ``size`` pixels, and the framebuffer that draws both.
+
+    ``window`` is the rectangle of the frame's pixels it covers, at the frame's
+    resolution; None for the camera's rendered window. A guard-band G-buffer
+    (``guard_band.py``) covers more than that window, so the screen-space passes read
+    the camera through ``ao_common.camera_uniforms`` with the G-buffer's own window.
+    """
 
     normal: object
     depth: object
     fbo: object
     size: tuple[int, int]
+    window: PixelWindow | None = None
 
     @classmethod
-    def create(cls, owner: GLObjects, size: tuple[int, int], zbuffer=None) -> GBuffer:
+    def create(cls, owner: GLObjects, size: tuple[int, int], zbuffer=None, window: PixelWindow | None = None) -> GBuffer:
         """Empty attachments, owned by ``owner``; ``zbuffer`` a depth attachment for
         rasterising (a downsampled G-buffer, drawn full-screen, needs none)."""
         normal, depth = owner.texture(size, 4), owner.texture(size, 1)
-        return cls(normal, depth, owner.framebuffer([normal, depth], zbuffer), size)
+        return cls(normal, depth, owner.framebuffer([normal, depth], zbuffer), size, window)
+
+
+@dataclass(frozen=True)
+class GBufferSettings(PassSettings):
+    guard_band: float
 
 
 class GBufferPass(Pass):
     name = "gbuffer"
     makes = ("gbuffer",)
+    parameters = {
+        "guard_band": Param(
+            0.25, 0.0, 0.5,
+            "screen-space AO: largest margin drawn beyond each side of the frame, as a fraction of its width/height; "
+            "the margin used is the AO distance's reach past that side (0: off)"),
+    }
+    Settings = GBufferSettings
 
     def run(self, frame: Frame) -> None:
-        ctx = gl.context()
-        scene = frame.scene
-        camera = scene.camera
-        window = camera.window()
+        window = frame.scene.camera.window()
         size = (window.width, window.height)
         # Imported here: the traced G-buffer builds on the ray-traced passes, which
         # build on this module.
@@ -84,58 +102,72 @@ class GBufferPass(Pass):
 
         if traced_gbuffer.trace_if_worth_it(frame, size):
             return
-        zbuffer = frame.gpu.own(ctx.depth_texture(size))
-        gbuffer = frame.resources["gbuffer"] = GBuffer.create(frame.gpu, size, zbuffer)
-
-        prog = gl.program("common/gbuffer.vert", "common/gbuffer.frag")
-        prog["u_projection"].write(camera.projection_matrix(window).T.astype("f4").tobytes())
-        prog["u_orthographic"].value = camera.projection == "ORTHO"
-        # The depth test's logarithmic depth (common/gbuffer.frag), scaled in float64.
-        prog["u_near"].value = camera.clip_start
-        prog["u_inv_log_range"].value = 1.0 / np.log(camera.clip_end / camera.clip_start)
-
-        gbuffer.fbo.use()
-        ctx.viewport = (0, 0, *size)
-        gbuffer.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        ctx.disable(ctx.CULL_FACE)
-        ctx.enable(ctx.DEPTH_TEST)
-        records, usable = instance_records(scene.instance_to_camera)
-        # Hidden from the camera, an object may still cast AO and shadows (ray passes see it).
-        camera_visible = (np.ones(usable.shape, bool) if scene.instance_visibility is None
-                          else (scene.instance_visibility & VISIBLE_CAMERA) != 0)
-        singular = int((~usable).sum())
-        if singular:
-            frame.notes["singular_instances_skipped"] = singular
         drawn = []
         try:
-            for mesh_index, mesh in enumerate(scene.meshes):
-                chosen = (scene.instance_mesh == mesh_index) & usable & camera_visible
-                if mesh.triangle_count == 0 or not chosen.any():
-                    continue
-                upload = UPLOADS.get(ctx, mesh)
-                drawn.append(upload)
-                self._draw(ctx, prog, upload, records[chosen])
+            frame.resources["gbuffer"] = rasterise(frame, window, drawn)
         finally:
-            ctx.disable(ctx.DEPTH_TEST)
             frame.notes["meshes_uploaded"], frame.notes["meshes_reused"] = UPLOADS.keep_only(drawn)
 
-    @staticmethod
-    def _draw(ctx, prog, upload: MeshUpload, records: np.ndarray) -> None:
-        with GLObjects() as scratch:
-            instances = scratch.own(ctx.buffer(np.ascontiguousarray(records)))
-            vao = scratch.own(ctx.vertex_array(
-                prog,
-                [
-                    (upload.corner_vertices, "1i", "in_corner_vertex"),
-                    (upload.corner_normals, "3f", "in_normal"),
-                    (instances, INSTANCE_FORMAT, *INSTANCE_ATTRIBUTES),
-                ],
-                index_buffer=upload.triangles,
-                index_element_size=4,
-            ))
-            upload.positions.use(location=0)
-            prog["u_vertex_positions"].value = 0
-            vao.render(ctx.TRIANGLES, instances=records.shape[0])
+
+def rasterise(frame: Frame, window: PixelWindow, drawn: list) -> GBuffer:
+    """The scene's G-buffer over ``window`` (any rectangle of the frame's pixel grid,
+    also one reaching beyond the frame), its meshes' uploads appended to ``drawn``."""
+    ctx = gl.context()
+    scene = frame.scene
+    camera = scene.camera
+    size = (window.width, window.height)
+    zbuffer = frame.gpu.own(ctx.depth_texture(size))
+    own_window = None if window == camera.window() else window
+    gbuffer = GBuffer.create(frame.gpu, size, zbuffer, own_window)
+
+    prog = gl.program("common/gbuffer.vert", "common/gbuffer.frag")
+    prog["u_projection"].write(camera.projection_matrix(window).T.astype("f4").tobytes())
+    prog["u_orthographic"].value = camera.projection == "ORTHO"
+    # The depth test's logarithmic depth (common/gbuffer.frag), scaled in float64.
+    prog["u_near"].value = camera.clip_start
+    prog["u_inv_log_range"].value = 1.0 / np.log(camera.clip_end / camera.clip_start)
+
+    gbuffer.fbo.use()
+    ctx.viewport = (0, 0, *size)
+    gbuffer.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+    ctx.disable(ctx.CULL_FACE)
+    ctx.enable(ctx.DEPTH_TEST)
+    records, usable = instance_records(scene.instance_to_camera)
+    # Hidden from the camera, an object may still cast AO and shadows (ray passes see it).
+    camera_visible = (np.ones(usable.shape, bool) if scene.instance_visibility is None
+                      else (scene.instance_visibility & VISIBLE_CAMERA) != 0)
+    singular = int((~usable).sum())
+    if singular:
+        frame.notes["singular_instances_skipped"] = singular
+    try:
+        for mesh_index, mesh in enumerate(scene.meshes):
+            chosen = (scene.instance_mesh == mesh_index) & usable & camera_visible
+            if mesh.triangle_count == 0 or not chosen.any():
+                continue
+            upload = UPLOADS.get(ctx, mesh)
+            drawn.append(upload)
+            _draw(ctx, prog, upload, records[chosen])
+    finally:
+        ctx.disable(ctx.DEPTH_TEST)
+    return gbuffer
+
+
+def _draw(ctx, prog, upload: MeshUpload, records: np.ndarray) -> None:
+    with GLObjects() as scratch:
+        instances = scratch.own(ctx.buffer(np.ascontiguousarray(records)))
+        vao = scratch.own(ctx.vertex_array(
+            prog,
+            [
+                (upload.corner_vertices, "1i", "in_corner_vertex"),
+                (upload.corner_normals, "3f", "in_normal"),
+                (instances, INSTANCE_FORMAT, *INSTANCE_ATTRIBUTES),
+            ],
+            index_buffer=upload.triangles,
+            index_element_size=4,
+        ))
+        upload.positions.use(location=0)
+        prog["u_vertex_positions"].value = 0
+        vao.render(ctx.TRIANGLES, instances=records.shape[0])
 
 
 class DepthLayerPass(Pass):

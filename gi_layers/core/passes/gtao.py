@@ -13,44 +13,62 @@ backs of thin objects, which it takes as solid (too dark there; see ``thickness`
 The same slices give the bent normal (the paper's Algorithm 2): the cosine-weighted
 mean open direction, in world space like the ``normal`` layer.
 
+The structure is XeGTAO's (Intel's implementation of the paper): a depth prefilter
+(``gtao_depth.py``: a MIP pyramid of 1 / depth), the main pass, whose far steps read
+coarser levels, and a denoiser matched to the main pass' noise.
+
 Choices, each argued in ``ao/gtao.frag``: slices uniform round the view vector (not
 on screen); the search covers the slice disk of radius R exactly (camera tangents,
-not R / depth); samples between texel centres interpolate 1 / depth (exact on planes,
-no normals), so flat surfaces never occlude themselves; at reduced resolution fewer
-pixels are evaluated but the search reads the full-resolution depth; the estimate is
-a control variate, exactly 1 on open surfaces at any slice count.
+not R / depth); samples between texel centres interpolate 1 / depth (exact on planes
+at every pyramid level, no normals), so flat surfaces never occlude themselves; at
+reduced resolution fewer pixels are evaluated but the search reads the
+full-resolution pyramid; the estimate is a control variate, exactly 1 on open
+surfaces at any slice count.
 The radius is Cycles' hard cut. A surface rising to R (a wall by a floor) has its
 highest point within R on R itself, which steps straddle rather than hit, so a plain
 cut is short by up to a step (0.036 AO at 8 steps next to a wall) and jumps as a step
-crosses R. Where two steps straddle R, two more samples are taken where the surface
-crosses it (regula falsi on the depth buffer; a last step on the rim of the search
-guarantees a straddle): exact for planes, 0.001 at 8 steps. A falloff is offered but
-off by default: it fades horizons instead, and at 8 steps a 2 % falloff leaves 0.04
-too little AO next to a wall. The thickness heuristic is off by default (pure height
-field, the conservative reading of the depth buffer).
+crosses R. Where two steps straddle R and the one beyond lies above the horizon so
+far, up to two more samples are taken where the surface crosses R (regula falsi on
+the depth buffer; a last step on the rim of the search guarantees a straddle): exact
+for planes, 0.001 at 8 steps. A falloff is offered but off by default: it fades
+horizons instead, and at 8 steps a 2 % falloff leaves 0.04 too little AO next to a
+wall. The thickness heuristic is off by default (pure height field, the conservative
+reading of the depth buffer).
 
-The shader writes AO and the unnormalised view-space bent moment to two attachments.
-AO is finished like every method's (``finish_ao``). The moment's three components go
-through the same bilateral blur and depth-aware upsampling, one at a time through
-texture swizzles, and are normalised after read-back, so the bent normal is as smooth
-as the AO and needs no shader of its own.
+Noise and denoising: each pixel of a 4 x 4 tile (``GTAO_NOISE_PERIOD``) takes its own
+slice rotation and step offset, and the denoiser (``ao/gtao_denoise.frag``) is a
+depth-aware box over exactly one tile, whose frequency response is zero at the tile's
+frequencies: the raw estimate's periodic error cancels instead of showing as a dither
+(a Gaussian of a few taps over interleaved gradient noise left one in contact
+shadows), and each pixel gets the mean of 16 rotations of its slices.
+
+The shader writes AO and the view-space moment the horizons take from the bent
+normal's to two attachments. AO is denoised and finished like every method's
+(``finish_ao``). The moment's three components go through the same denoiser,
+bilateral blur and depth-aware upsampling, one at a time through texture swizzles,
+and the open hemisphere's moment is added from each output pixel's normal after
+read-back, so the bent normal is as smooth as the AO, keeps the normal's full
+resolution and needs no shader of its own.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .. import gl
+from ..gpu_layout import GTAO_NOISE_PERIOD
 from ..graph import Frame, LayerSpec, Pass
 from ..params import Param
 from ..readback import gbuffer_pixels, place_in_output, read_texture
-from .ao_common import (SHARED_PARAMETERS, AOSettings, ao_layer_spec, camera_uniforms, denoise_to_full, finish_ao,
-                        gbuffer_at, raw_target)
+from .ao_common import (SCREEN_SPACE_NEEDS, SHARED_PARAMETERS, AOSettings, ao_layer_spec, camera_uniforms, denoise_to_full,
+                        evaluate, finish_ao, gbuffer_at)
+from .gtao_depth import depth_mips
 
 MAX_SLICES = 32
 MAX_STEPS = 64
+TILE_RADIUS = GTAO_NOISE_PERIOD // 2  # taps each side of the denoiser's box over one noise tile
 
 
 @dataclass(frozen=True)
@@ -64,7 +82,7 @@ class GTAOSettings(AOSettings):
 
 class GTAOPass(Pass):
     name = "ao_gtao"
-    needs = ("gbuffer",)
+    needs = SCREEN_SPACE_NEEDS
     makes = ("ao_gtao", "bent_normal")
     layers = (
         ao_layer_spec("ao_gtao", "ground-truth AO (Jimenez et al. 2016), cosine-weighted like Cycles'; 0 for background"),
@@ -72,56 +90,82 @@ class GTAOPass(Pass):
                   "world-space bent normal: mean unoccluded direction, cosine-weighted (GTAO slices); 0 for background"),
     )
     parameters = {
-        "slices": Param(3, 1, MAX_SLICES, "slices through the view vector per pixel (each searched both ways)"),
-        "steps": Param(12, 1, MAX_STEPS, "depth samples per slice side (plus one on the rim)"),
+        "slices": Param(2, 1, MAX_SLICES, "slices through the view vector per pixel (each searched both ways)"),
+        "steps": Param(6, 1, MAX_STEPS, "depth samples per slice side (plus one on the rim)"),
         "radius_scale": Param(1.0, 1e-3, 100.0, "search radius as a multiple of the AO distance"),
         "falloff": Param(0.0, 0.0, 1.0, "occluders fade out over this last fraction of the radius (0: Cycles' hard cut, refined at R)"),
         "thickness": Param(0.0, 0.0, 1.0, "thin-occluder heuristic: horizon relaxation behind occluders per radius (0: height field)"),
         **SHARED_PARAMETERS,
+        "blur_radius": Param(TILE_RADIUS, 0, 32, f"denoise taps each side, at the AO resolution: {TILE_RADIUS} averages one "
+                             f"{GTAO_NOISE_PERIOD}x{GTAO_NOISE_PERIOD} noise tile exactly; more adds a Gaussian (0: off, the raw estimate)"),
     }
     Settings = GTAOSettings
-    # Measured on the showcase at 480x270 against Cycles: the error is mostly
-    # what a depth buffer cannot see, so presets differ less in MAE than in bias, which
-    # steps remove (slices only lower noise, which the blur takes). Half resolution is
-    # 3.5x cheaper for a 5 % larger MAE.
-    # Tuned by scripts/tune_ao.py against Cycles (docs/measurements/tuning.md): each tier
-    # is the cheapest measured setting within its tolerance of the best score.
+    # Measured against Cycles at 1920x1080 (stairs_columns, smooth_lowpoly; README): the
+    # error is mostly what a depth buffer cannot see, and of the rest steps matter more
+    # than slices (the noise tile gives each pixel's slices 15 other rotations in the
+    # denoiser: 2 x 4 and 4 x 4 differ by 0.0002 in MAE) or full resolution (0.0002 at
+    # 2 x 4). One slice would do for the mean, but then each tile cell holds a single
+    # direction, and where that direction starts or stops meeting an occluder the
+    # tile's mean steps every tile: blocks of 8 pixels at half resolution. So two
+    # slices, more steps per tier, and full resolution for the detail (creases, small
+    # features) that half resolution blurs.
     presets = {
-        "low": {"blur_tolerance": 0.005, "steps": 8, "resolution": 0.5, "blur_radius": 0},
-        "medium": {"blur_tolerance": 0.005, "slices": 4, "blur_radius": 1},
-        "high": {"blur_tolerance": 0.005, "slices": 6, "steps": 16, "blur_radius": 1},
-        "ultra": {"blur_tolerance": 0.005, "slices": 12, "steps": 24, "blur_radius": 1},
+        "low": {"blur_tolerance": 0.005, "slices": 2, "steps": 4, "resolution": 0.5},
+        "medium": {"blur_tolerance": 0.005, "slices": 2, "steps": 6, "resolution": 0.5},
+        "high": {"blur_tolerance": 0.005, "slices": 3, "steps": 8},
+        "ultra": {"blur_tolerance": 0.005, "slices": 4, "steps": 16},
     }
 
     def run(self, frame: Frame) -> None:
         settings = self.settings(frame)
-        source = gbuffer_at(frame, settings.resolution)
-        raw = raw_target(frame, self.name, source.size)
-        bent = frame.gpu.target(source.size, components=4)
-        both = frame.gpu.framebuffer([raw.texture, bent.texture])
-        full = frame.resources["gbuffer"]
-        gl.fullscreen(
-            "ao/gtao.frag", both,
-            {"u_depth": full.depth, "u_low_normal": source.normal, "u_low_depth": source.depth},
-            {**camera_uniforms(frame, full.size),
-             "u_slices": settings.slices, "u_steps": settings.steps,
-             "u_radius": settings.radius_scale * frame.ao_distance,
-             "u_falloff": settings.falloff, "u_thickness": settings.thickness},
-        )
-        frame.resources["ao_gtao"] = finish_ao(frame, raw.texture, settings)
+
+        radius = settings.radius_scale * frame.ao_distance
+
+        def inputs(full, source):
+            mips = depth_mips(frame, full, radius)
+            return ({"u_depth_mips": mips.texture, "u_low_normal": source.normal, "u_low_depth": source.depth},
+                    {**camera_uniforms(frame, full.size, full.window), **mips.uniforms(),
+                     "u_slices": settings.slices, "u_steps": settings.steps,
+                     "u_radius": radius,
+                     "u_falloff": settings.falloff, "u_thickness": settings.thickness})
+
+        raw, bent = evaluate(frame, self.name, "ao/gtao.frag", settings.resolution, inputs, components=(1, 4))
+        frame.resources["ao_gtao"] = finish_ao(frame, untile(frame, raw, settings), beyond_tile(settings))
         if "bent_normal" in frame.requested:  # its denoising costs more than the AO's
-            frame.resources["bent_normal"] = finish_bent_normal(frame, bent.texture, settings)
+            frame.resources["bent_normal"] = finish_bent_normal(frame, bent, settings)
 
 
-def finish_bent_normal(frame: Frame, moment, settings: AOSettings) -> np.ndarray:
-    """Blur and upsample the encoded moment like AO, normalise it, rotate it to world.
+def untile(frame: Frame, texture, settings: AOSettings):
+    """The raw estimate's red channel averaged over its noise tile (ao/gtao_denoise.frag),
+    at the AO resolution; as it is with ``blur_radius`` 0 (the raw estimate)."""
+    if settings.blur_radius == 0:
+        return texture
+    low = gbuffer_at(frame, settings.resolution)
+    ping, pong = frame.gpu.target(low.size), frame.gpu.target(low.size)
+    for direction, src, dst in (((1.0, 0.0), texture, ping), ((0.0, 1.0), ping.texture, pong)):
+        gl.fullscreen("ao/gtao_denoise.frag", dst.fbo, {"u_ao": src, "u_normal": low.normal, "u_depth": low.depth},
+                      {**camera_uniforms(frame, low.size), "u_direction": direction,
+                       "u_plane_tolerance": settings.blur_tolerance})
+    return pong.texture
 
-    ``moment`` holds the view-space moment plus 1 in RGB. The one-channel blur and
-    upsample shaders read their input's red channel; a swizzle makes that red channel
-    each component in turn. Both are normalised weighted means, so they commute with
-    the +1 offset; a covered pixel that ends with no direction (the upsampler found no
-    surface texel near it) gets its shading normal, as its AO gets 1. Without blur and
-    at full resolution the moment is read back as the shader wrote it.
+
+def beyond_tile(settings: GTAOSettings) -> GTAOSettings:
+    """The shared Gaussian blur's share of ``blur_radius``: the taps beyond the tile's box."""
+    return replace(settings, blur_radius=max(settings.blur_radius - TILE_RADIUS, 0))
+
+
+def finish_bent_normal(frame: Frame, moment, settings: GTAOSettings) -> np.ndarray:
+    """Denoise and upsample the encoded moment like AO, add the open hemisphere's,
+    normalise, rotate to world.
+
+    ``moment`` holds, plus 1 in RGB, the view-space moment the horizons take from the
+    open hemisphere's (2/3) n. The one-channel denoise, blur and upsample shaders read
+    their input's red channel; a swizzle makes that red channel each component in turn.
+    All are normalised weighted means, so they commute with the +1 offset. The open
+    part is added at full resolution from each pixel's own normal, so only the
+    occlusion is filtered and upsampled: an unoccluded pixel's bent normal is its
+    normal at any resolution. Without blur and at full resolution the moment is read
+    back as the shader wrote it.
     """
     if settings.blur_radius == 0 and settings.resolution == 1.0:
         encoded = read_texture(moment, 4)[..., :3]
@@ -129,12 +173,13 @@ def finish_bent_normal(frame: Frame, moment, settings: AOSettings) -> np.ndarray
         components = []
         for channel in "RGB":
             moment.swizzle = channel * 4
-            texture = denoise_to_full(frame, moment, settings)
+            texture = denoise_to_full(frame, untile(frame, moment, settings), beyond_tile(settings))
             components.append(read_texture(texture, 1)[..., 0])
         moment.swizzle = "RGBA"
         encoded = np.stack(components, axis=-1)
-    vector = np.nan_to_num(encoded - np.float32(1.0), nan=0.0, posinf=0.0, neginf=0.0)
+    lost = np.nan_to_num(encoded - np.float32(1.0), nan=0.0, posinf=0.0, neginf=0.0)
     view_normal = gbuffer_pixels(frame, "normal")[..., :3]
+    vector = np.float32(2.0 / 3.0) * view_normal - lost
     covered = gbuffer_pixels(frame, "depth")[..., 0] > 0
     # Next to a convex edge the blur's tangent-plane test also passes taps of the other
     # face, whose moments can tip a mean below this surface: no open direction lies

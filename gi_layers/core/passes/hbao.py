@@ -21,10 +21,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .. import gl
 from ..graph import Frame, Pass
 from ..params import Param
-from .ao_common import SHARED_PARAMETERS, AOSettings, ao_layer_spec, camera_uniforms, finish_ao, gbuffer_at, raw_target
+from .ao_common import SCREEN_SPACE_NEEDS, SHARED_PARAMETERS, AOSettings, ao_layer_spec, camera_uniforms, evaluate, finish_ao
 
 MAX_DIRECTIONS = 32
 MAX_STEPS = 32
@@ -41,7 +40,7 @@ class HBAOSettings(AOSettings):
 
 class HBAOPass(Pass):
     name = "ao_hbao"
-    needs = ("gbuffer",)
+    needs = SCREEN_SPACE_NEEDS
     makes = ("ao_hbao",)
     layers = (ao_layer_spec("ao_hbao", "horizon-based AO (Bavoil & Sainz 2008, HBAO+); 0 for background"),)
     parameters = {
@@ -64,15 +63,14 @@ class HBAOPass(Pass):
 
     def run(self, frame: Frame) -> None:
         settings = self.settings(frame)
-        source = gbuffer_at(frame, settings.resolution)
-        raw = raw_target(frame, self.name, source.size)
-        gl.fullscreen(
-            "ao/hbao.frag", raw.fbo,
-            {"u_normal": source.normal, "u_depth": source.depth},
-            {**camera_uniforms(frame, source.size),
-             "u_directions": settings.directions, "u_steps": settings.steps,
-             "u_radius": settings.radius_scale * frame.ao_distance,
-             "u_angle_bias": math.radians(settings.angle_bias_deg),
-             "u_attenuation": settings.attenuation},
-        )
-        frame.resources["ao_hbao"] = finish_ao(frame, raw.texture, settings)
+
+        def inputs(full, source):
+            return ({"u_normal": source.normal, "u_depth": source.depth},
+                    {**camera_uniforms(frame, source.size, source.window),
+                     "u_directions": settings.directions, "u_steps": settings.steps,
+                     "u_radius": settings.radius_scale * frame.ao_distance,
+                     "u_angle_bias": math.radians(settings.angle_bias_deg),
+                     "u_attenuation": settings.attenuation})
+
+        (raw,) = evaluate(frame, self.name, "ao/hbao.frag", settings.resolution, inputs)
+        frame.resources["ao_hbao"] = finish_ao(frame, raw, settings)

@@ -40,6 +40,7 @@ from ..params import Param
 from ..raytrace import lights as light_gpu
 from ..gpu_layout import SHADING_ROW_BITS
 from ..raytrace.progressive import accumulate
+from ..raytrace.world import world_textures
 from ..readback import place_in_output
 from ..scene import DEFAULT_ALBEDO
 from .ao_common import camera_uniforms
@@ -53,7 +54,8 @@ REFLECTION_SPEC = LayerSpec(
 
 
 def instance_shading(scene) -> np.ndarray:
-    """(I, 2, 4) float32: per scene instance (albedo, IOR) and (emission, 0), what the
+    """(I, 2, 4) float32: per scene instance (albedo, IOR) and (emission, 0; the diffuse
+    pass puts the emitter density p_A in that 0, raytrace/emitters.glsl), what the
     shader looks a hit's shading up by (a flattened triangle and an instanced mesh's
     instance both name their scene instance)."""
     data = np.zeros((max(1, scene.instance_mesh.size), 2, 4), np.float32)
@@ -106,13 +108,13 @@ class ReflectionRTPass(Pass):
             shading = scratch.own(gl.row_texture(instance_shading(scene), SHADING_ROW_BITS, "f4"))
             lights, light_uniforms = light_gpu.light_texture(scene.lights)
             scratch.own(lights)
+            world, world_uniforms = world_textures(scene, scratch)
             sums = accumulate(
                 "raytrace/reflection.frag", size, settings.samples, settings.batch,
-                {**grid.textures(), "u_instance_shading": shading, "u_lights": lights,
+                {**grid.textures(), "u_instance_shading": shading, "u_lights": lights, **world,
                  "u_raster_depth": frame.resources["gbuffer"].depth},
-                {**grid.uniforms(), **camera_uniforms(frame, size), **light_uniforms,
+                {**grid.uniforms(), **camera_uniforms(frame, size), **light_uniforms, **world_uniforms,
                  "u_clip": (float(camera.clip_start), float(camera.clip_end)),
-                 "u_world": tuple(float(c) for c in scene.world_color),
                  "u_max_depth": settings.max_depth, "u_seed": settings.seed & 0xFFFFFFFF},
             )
         counted = sums[..., 3:4]

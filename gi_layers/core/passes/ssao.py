@@ -12,10 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import gl
 from ..graph import Frame, Pass
 from ..params import Param
-from .ao_common import SHARED_PARAMETERS, AOSettings, ao_layer_spec, camera_uniforms, finish_ao, gbuffer_at, raw_target
+from .ao_common import SCREEN_SPACE_NEEDS, SHARED_PARAMETERS, AOSettings, ao_layer_spec, camera_uniforms, evaluate, finish_ao
 
 MAX_SAMPLES = 64
 
@@ -45,7 +44,7 @@ class SSAOSettings(AOSettings):
 
 class SSAOPass(Pass):
     name = "ao_ssao"
-    needs = ("gbuffer",)
+    needs = SCREEN_SPACE_NEEDS
     makes = ("ao_ssao",)
     layers = (ao_layer_spec("ao_ssao", "normal-oriented hemisphere SSAO (Crytek/Chapman); 0 for background"),)
     parameters = {
@@ -67,15 +66,14 @@ class SSAOPass(Pass):
 
     def run(self, frame: Frame) -> None:
         settings = self.settings(frame)
-        source = gbuffer_at(frame, settings.resolution)
         kernel = np.zeros((MAX_SAMPLES, 3), dtype=np.float32)
         kernel[:settings.samples] = hemisphere_kernel(settings.samples)
-        raw = raw_target(frame, self.name, source.size)
-        gl.fullscreen(
-            "ao/ssao.frag", raw.fbo,
-            {"u_normal": source.normal, "u_depth": source.depth},
-            {**camera_uniforms(frame, source.size), "u_kernel": kernel, "u_samples": settings.samples,
-             "u_radius": settings.radius_scale * frame.ao_distance,
-             "u_bias": settings.bias, "u_noise_size": settings.noise_size},
-        )
-        frame.resources["ao_ssao"] = finish_ao(frame, raw.texture, settings)
+
+        def inputs(full, source):
+            return ({"u_normal": source.normal, "u_depth": source.depth},
+                    {**camera_uniforms(frame, source.size, source.window), "u_kernel": kernel,
+                     "u_samples": settings.samples, "u_radius": settings.radius_scale * frame.ao_distance,
+                     "u_bias": settings.bias, "u_noise_size": settings.noise_size})
+
+        (raw,) = evaluate(frame, self.name, "ao/ssao.frag", settings.resolution, inputs)
+        frame.resources["ao_ssao"] = finish_ao(frame, raw, settings)

@@ -20,8 +20,10 @@
 //
 // Per pixel: N slices at phi_i = pi (i + xi) / N round v, xi a per-pixel rotation
 // (stratified and uniform round v itself, not on the screen, as the outer integral
-// needs under perspective), each searched in both screen directions over S steps
-// covering every point of the slice within R of the pixel's surface point.
+// needs under perspective; xi from a tile the denoiser averages, tile_noise), each
+// searched in both screen directions over S steps covering every point of the slice
+// within R of the pixel's surface point, far steps reading coarser levels of a depth
+// pyramid (XeGTAO's structure: PrefilterDepths, main pass, denoise).
 //
 // The estimate written is a control variate of the paper's per-slice average:
 //     A = 1 - 1/N sum_i |n_p| (a_open - a),   a_open = a(gamma - pi/2, gamma + pi/2, gamma).
@@ -31,10 +33,11 @@
 // plain average scatters between cos(alpha) and 1.4 per pixel on an oblique plane.
 // The bent normal (Algorithm 2) uses the same control variate on its first moment.
 #include "common/view.glsl"
-#include "common/sampling.glsl"
 
 in vec2 v_uv;
-uniform sampler2D u_depth;       // full resolution, searched (u_size is the full size)
+uniform sampler2D u_depth_mips;  // full resolution pyramid, searched (u_size is the full size)
+uniform vec2 u_mip_origin;       // pixel q reads the pyramid at (q + u_mip_origin) / u_mip_size
+uniform vec2 u_mip_size;
 uniform sampler2D u_low_normal;  // the resolution evaluated (the full one, or reduced)
 uniform sampler2D u_low_depth;
 uniform int u_slices;
@@ -43,7 +46,8 @@ uniform float u_radius;     // R, view units
 uniform float u_falloff;    // width of the fade-out before R, as a fraction of R (0: hard cut)
 uniform float u_thickness;  // thin-occluder relaxation over one search radius (0: height field)
 layout(location = 0) out float out_ao;
-// xyz: unnormalised view-space bent normal plus 1 (see the end of main); w unused.
+// xyz: the view-space moment the horizons take from the open hemisphere's, plus 1 (see
+// the end of main); w unused.
 layout(location = 1) out vec4 out_bent;
 
 const float PI = 3.14159265358979;
@@ -81,39 +85,55 @@ vec2 slice_moment(float h1, float h2, float gamma) {
          - 2.0 * moment_antiderivative(0.0, gamma);
 }
 
-const float CONTINUOUS = 1.1;  // largest depth ratio across a 2x2 footprint taken as one surface
-
-// The surface point seen through the fractional pixel q, from the depth buffer alone.
-// A sample must lie on the surface and in its slice: a texel centre leaves the slice
-// by up to half a pixel, and the texel's depth at q's position leaves the surface;
-// either reads a flat floor as occluding itself. So the four texels round q are
-// interpolated bilinearly in what is affine on screen over a plane: 1 / depth under
-// perspective, depth itself orthographic, which makes it exact on planes. Normals are
-// not used: a shading normal's tangent plane, extrapolated at grazing angles, lifts
+// The surface point seen through the fractional pixel q, read from the depth pyramid
+// (passes/gtao_depth.py) at `level`: bilinear in the quantity a affine on screen over a
+// plane (1 / depth under perspective, depth orthographic), so the point is exact on
+// planes at every level. A sample must lie on the surface and in its slice: a texel
+// centre leaves the slice by up to half a texel, and a texel's depth taken at q's
+// position leaves the surface; either reads a flat floor as occluding itself. Normals
+// are not used: a shading normal's tangent plane, extrapolated at grazing angles, lifts
 // points off the surface (dark speckles on a smooth head near its silhouette), where a
-// chord of a convex surface stays under it. Across a depth step (a ratio above
-// CONTINUOUS, or background among the four) the nearest texel is taken whole, so no
-// point is made up between a foreground and a background.
-bool surface_point(vec2 q, out vec3 point) {
-    // The 2x2 texels whose centres surround q; in the outer half pixel of the image,
-    // the last ones inside, extrapolated (still exact on planes).
-    vec2 g = q - 0.5;
-    ivec2 base = clamp(ivec2(floor(g)), ivec2(0), max(ivec2(u_size) - 2, ivec2(0)));
-    vec2 f = g - vec2(base);
-    ivec2 nearest = clamp(ivec2(floor(q)), ivec2(0), ivec2(u_size) - 1);
-    // Gather order: (0, 1), (1, 1), (1, 0), (0, 0) from base.
-    vec4 d = textureGather(u_depth, (vec2(base) + 1.0) / u_size, 0);
-    float lo = min(min(d.x, d.y), min(d.z, d.w)), hi = max(max(d.x, d.y), max(d.z, d.w));
-    if (lo > 0.0 && hi <= CONTINUOUS * lo) {
-        vec4 a = u_orthographic ? d : 1.0 / d;
-        float value = mix(mix(a.w, a.z, f.x), mix(a.x, a.y, f.x), f.y);
-        point = view_position(q, u_orthographic ? value : 1.0 / value);
+// chord of a convex surface stays under it.
+//   Across a depth step an interpolated point would be made up on the view ray between
+// the two surfaces, in mid-air: behind an object's silhouette, in front of a wall,
+// within R and high, a speckled halo of occlusion round every object. The pyramid
+// holds a^2 beside a, so the same bilinear read gives the spread of the four texels,
+//     sigma_a^2 = E[a^2] - E[a]^2,   in depth  sigma_d = sigma_a |dd/da| (= sigma_a d^2),
+// and the made-up point lies within about sigma_d of a real surface. Where sigma_d
+// exceeds STEP_SPREAD * R the nearest texel is taken whole, at its own centre, so no
+// point is made up between a foreground and a background. On a plane, a sample within
+// R reads texels at most 2 / MIP_SAMPLING_SPAN of its offset wide (mip_level), across
+// which the plane's depth changes by at most about R / 5, so sigma_d stays near R / 10:
+// planes are always interpolated.
+const float STEP_SPREAD = 0.25;
+
+bool surface_point(vec2 q, float level, out vec3 point) {
+    vec2 moments = textureLod(u_depth_mips, (q + u_mip_origin) / u_mip_size, level).rg;
+    float affine = moments.x;
+    if (!(affine > 0.0)) return false;  // background (perspective): open sky
+    float depth = u_orthographic ? affine : 1.0 / affine;
+    float spread = sqrt(max(moments.y - affine * affine, 0.0)) * (u_orthographic ? 1.0 : depth * depth);
+    if (spread <= STEP_SPREAD * u_radius) {
+        point = view_position(q, depth);
         return true;
     }
-    float depth = texelFetch(u_depth, nearest, 0).r;
-    if (depth <= 0.0) return false;  // background: open sky
-    point = view_position(vec2(nearest) + 0.5, depth);
+    float texel_px = exp2(level);
+    ivec2 nearest = ivec2(floor((q + u_mip_origin) / texel_px));
+    affine = texelFetch(u_depth_mips, nearest, int(level)).r;
+    if (!(affine > 0.0)) return false;
+    point = view_position((vec2(nearest) + 0.5) * texel_px - u_mip_origin, u_orthographic ? affine : 1.0 / affine);
     return true;
+}
+
+// The pyramid level a sample `offset_px` pixels from its pixel reads: one whose texels
+// are about 1 / MIP_SAMPLING_SPAN of that distance (XeGTAO's DepthMIPSamplingOffset is
+// log2 of this span, 3.3). An occluder a tenth of its distance across still shows at
+// that level and subtends about 1/10 rad there; what is finer is averaged, not aliased
+// from one pixel to the next, and far reads stay within a small texture footprint.
+const float MIP_SAMPLING_SPAN = 9.85;
+
+float mip_level(float offset_px) {
+    return clamp(floor(log2(offset_px / MIP_SAMPLING_SPAN)), 0.0, float(GTAO_DEPTH_MIPS - 1));
 }
 
 // Pixels from this pixel to the screen trace of the farthest point of the slice disk
@@ -145,11 +165,13 @@ const float ON_RADIUS = 1.0 + 1e-5;  // float32 rounding of a point placed on R 
 
 // Extra samples where the surface crosses R between two consecutive steps, a within R
 // and b beyond it (offsets from p). Regula falsi on the depth buffer: the straight
-// segment between the two is cut at R, the pixel there is read, and the real surface
-// point found there replaces whichever end it matches; twice. On a plane the first
-// cut lands on R exactly. Every candidate is a real depth-buffer point, so a segment
-// across a depth discontinuity (an object in front of a wall) invents nothing: the
-// point read is on one surface or the other, and counts only if it is within R.
+// segment between the two is cut at R, the pixel there is read (the pyramid's finest
+// level), and the surface point found there replaces whichever end it matches,
+// REFINEMENTS times. On a plane the first cut lands on R exactly; where the segment runs
+// from a floor to a wall, the first lands on one of them and the next on R. Every
+// candidate is read as a sample is (surface_point), so a segment across a depth
+// discontinuity (an object in front of a wall) makes up no point in mid-air, and a
+// point counts only if it is within R.
 float refine_at_radius(vec3 p, vec3 v, vec3 a, vec3 b, float cos_h) {
     for (int i = 0; i < REFINEMENTS; ++i) {
         vec3 x = p + radius_crossing(a, b);
@@ -157,7 +179,7 @@ float refine_at_radius(vec3 p, vec3 v, vec3 a, vec3 b, float cos_h) {
         vec2 q = project_to_pixel(x);
         if (any(lessThan(q, vec2(0.0))) || any(greaterThanEqual(q, u_size))) break;
         vec3 s;
-        if (!surface_point(q, s)) break;
+        if (!surface_point(q, 0.0, s)) break;
         vec3 delta = s - p;
         float dist = length(delta);
         if (dist <= u_radius * ON_RADIUS) {
@@ -203,10 +225,11 @@ float horizon_cosine(vec2 centre, vec3 p, vec3 v, vec2 dir_px, float extent_px, 
         float t = k < u_steps ? (float(k) + jitter) / float(u_steps) : 1.0;
         t *= t;
         // At least one pixel out: nearer, the sample would be this pixel's own texel.
-        vec2 q = centre + dir_px * mix(1.0, max(extent_px, 1.0), t);
+        float offset_px = mix(1.0, max(extent_px, 1.0), t);
+        vec2 q = centre + dir_px * offset_px;
         if (any(lessThan(q, vec2(0.0))) || any(greaterThanEqual(q, u_size))) break;
         vec3 s;
-        if (!surface_point(q, s)) {  // open sky: no surface to join the next sample to
+        if (!surface_point(q, mip_level(offset_px), s)) {  // open sky: no surface to join the next sample to
             has_last = false;
             continue;
         }
@@ -214,7 +237,13 @@ float horizon_cosine(vec2 centre, vec3 p, vec3 v, vec2 dir_px, float extent_px, 
         float dist = length(delta);
         if (!(dist > 0.0)) continue;
         bool last_inside = dot(last, last) <= u_radius * u_radius;
-        if (u_falloff == 0.0 && has_last && last_inside != (dist <= u_radius)) {
+        // Refined only where the end beyond R lies above the horizon so far: on a plane
+        // through both ends the crossing lies on their chord, whose directions from p lie
+        // between theirs, so otherwise it cannot raise the horizon (an open floor running
+        // on beyond R, the commonest straddle, costs no extra samples).
+        vec3 beyond = last_inside ? delta : last;
+        if (u_falloff == 0.0 && has_last && last_inside != (dist <= u_radius)
+            && dot(beyond, v) > cos_h * length(beyond)) {
             cos_h = last_inside ? refine_at_radius(p, v, last, delta, cos_h)
                                 : refine_at_radius(p, v, delta, last, cos_h);
         }
@@ -234,12 +263,30 @@ float horizon_cosine(vec2 centre, vec3 p, vec3 v, vec2 dir_px, float extent_px, 
     return cos_h;
 }
 
+// Slice rotation and step offset of a pixel: interleaved sampling (Keller & Heidrich
+// 2001) over a tile of P x P pixels, P = GTAO_NOISE_PERIOD, whose P^2 (rotation, offset)
+// pairs the denoiser (ao/gtao_denoise.frag) averages with equal weights, cancelling the
+// tile's pattern. Pixel (x, y) of the tile gets the digits
+//     a = (x + y) mod P,   b = (2 x + y) mod P,
+// a bijection of the tile onto the P^2 digit pairs (the map's determinant, -1, is a unit
+// mod P) in which a takes each value once along every row and every column. The rotation
+// is (a P + b + 1/2) / P^2 and the step offset (b P + a + 1/2) / P^2: jointly a (0, 2)-net
+// in base P, so over the tile each is stratified into P^2 strata and the pair into P x P,
+// and along any row or column of the raw estimate the rotation still covers all P
+// strata of its range.
+vec2 tile_noise(ivec2 texel) {
+    ivec2 c = texel % GTAO_NOISE_PERIOD;
+    int a = (c.x + c.y) % GTAO_NOISE_PERIOD, b = (2 * c.x + c.y) % GTAO_NOISE_PERIOD;
+    return (vec2(a * GTAO_NOISE_PERIOD + b, b * GTAO_NOISE_PERIOD + a) + 0.5)
+         / float(GTAO_NOISE_PERIOD * GTAO_NOISE_PERIOD);
+}
+
 void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);
     float depth = texelFetch(u_low_depth, texel, 0).r;
     if (depth <= 0.0) {
         out_ao = 1.0;
-        out_bent = vec4(1.0);  // the zero vector, encoded
+        out_bent = vec4(1.0);  // nothing taken, encoded
         return;
     }
     // This texel's centre in full-resolution pixels. A reduced G-buffer's depth lies on
@@ -254,12 +301,8 @@ void main() {
     // An orthonormal frame round v for the slice angles.
     vec3 t1 = normalize(cross(abs(v.y) < 0.99 ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0), v));
     vec3 t2 = cross(v, t1);
-    // Slice rotation and step jitter: interleaved gradient noise at the evaluated
-    // resolution, which the bilateral blur averages out within a few texels; the jitter
-    // reads it transposed and shifted, a pattern of its own (a white-noise hash there
-    // leaves blotches the blur cannot remove, a second low-discrepancy lattice streaks).
-    float rotation = interleaved_gradient_noise(gl_FragCoord.xy);
-    float jitter = interleaved_gradient_noise(gl_FragCoord.yx + vec2(47.0, 17.0));
+    vec2 noise = tile_noise(texel);
+    float rotation = noise.x, jitter = noise.y;
 
     float occluded = 0.0;          // sum |n_p| (a_open - a)
     vec3 moment_lost = vec3(0.0);  // sum |n_p| (m_open - m), view space
@@ -300,10 +343,12 @@ void main() {
     }
     out_ao = 1.0 - occluded / float(u_slices);
     // Bent normal: the open hemisphere's cosine-weighted moment is (2 pi / 3) n, i.e.
-    // (2/3) n per unit of the outer 1/pi integral; minus what the horizons took away.
-    // Unnormalised, so the blur averages moments (normalised after read-back). Stored
-    // plus 1 so that the upsampler's fallback for a pixel with no surface among its
-    // low-resolution texels (1.0) decodes to the zero vector, not a direction.
-    vec3 bent = (2.0 / 3.0) * n - moment_lost / float(u_slices);
-    out_bent = vec4(bent + 1.0, 1.0);
+    // (2/3) n per unit of the outer 1/pi integral; the bent moment is that minus what the
+    // horizons took away, which is what is stored: the read-back adds (2/3) n of the
+    // output pixel's own normal (passes/gtao.py), so at reduced resolution only the
+    // occlusion is upsampled and an open surface keeps its full-resolution normal.
+    // Unnormalised, so the blur averages moments. Stored plus 1 so that the upsampler's
+    // fallback for a pixel with no surface among its low-resolution texels (1.0) decodes
+    // to nothing taken.
+    out_bent = vec4(moment_lost / float(u_slices) + 1.0, 1.0);
 }

@@ -26,31 +26,15 @@
 #include "raytrace/hit.glsl"
 #include "raytrace/camera_ray.glsl"
 #include "raytrace/lights.glsl"
+#include "raytrace/shading.glsl"
+#include "raytrace/world.glsl"
 
 uniform sampler2D u_previous;
-uniform sampler2D u_instance_shading;  // 2 texels per scene instance: albedo.rgb, glass IOR (0: opaque); emission.rgb
 uniform int u_first_sample;
 uniform int u_samples;
-uniform uint u_seed;
-uniform vec3 u_world;
 uniform int u_max_depth;
 
 out vec4 out_sum;
-
-// The scene's instance a hit belongs to: an instance's record names it; a flattened
-// triangle carries it in v2.w (exact as a float below 2^24 instances).
-uint scene_instance(uint tri, uint instance) {
-    return instance != NO_INSTANCE ? instance_meta(instance).w : uint(triangle_texel(tri, 2).w);
-}
-
-vec4 shading_texel(uint owner, int k) {
-    return texelFetch(u_instance_shading, row_texel(owner, SHADING_ROW_BITS, 2, k), 0);
-}
-
-vec3 random3(ivec2 texel, int sample_index, int dimension) {
-    return hash3(uvec3(uvec2(texel) ^ uvec2(uint(dimension) * 0x9E3779B9u, uint(sample_index) * 0x85EBCA6Bu),
-                       u_seed ^ (uint(sample_index) * 0xC2B2AE35u + uint(dimension))));
-}
 
 float fresnel_dielectric(float cos_i, float eta, out float cos_t) {
     float sin2_t = eta * eta * max(0.0, 1.0 - cos_i * cos_i);
@@ -61,23 +45,11 @@ float fresnel_dielectric(float cos_i, float eta, out float cos_t) {
     return 0.5 * (rs * rs + rp * rp);
 }
 
-vec3 bounce_origin(Surface s, vec3 d) {
-    float side = dot(s.ng, d);
-    return offset_origin(s.p, side >= 0.0 ? s.ng : -s.ng, s.magnitude);
-}
-
-vec3 cosine_direction(vec3 n, vec2 u) {
-    vec2 disk = light_disk(u);
-    vec3 t, b;
-    light_frame(n, t, b);
-    return normalize(t * disk.x + b * disk.y + n * sqrt(max(0.0, 1.0 - dot(disk, disk))));
-}
-
 // Radiance leaving opaque surface s towards the path (see the header).
 vec3 shade(Surface s, uint owner, ivec2 texel, int sample_index) {
     vec4 a = shading_texel(owner, 0);
     vec3 radiance = shading_texel(owner, 1).rgb;
-    if (max(max(a.r, a.g), a.b) <= 0.0) return radiance;
+    if (max3(a.rgb) <= 0.0) return radiance;
     vec3 direct = vec3(0.0);
     for (int l = 0; l < u_light_count; l++) {
         Light light = light_at(l);
@@ -92,11 +64,11 @@ vec3 shade(Surface s, uint owner, ivec2 texel, int sample_index) {
         direct += e;
     }
     radiance += a.rgb * direct / LIGHT_PI;
-    if (max(max(u_world.r, u_world.g), u_world.b) > 0.0) {
+    if (u_world_map || max3(u_world) > 0.0) {
         vec3 wi = cosine_direction(s.n, random3(texel, sample_index, 15).xy);
         float t; uint hit; vec2 uv;
         grid_ray_mask = RAY_VISIBLE_SHADOW;
-        if (!grid_trace(ray_origin(s, wi), wi, 0.0, GRID_INFINITY, true, t, hit, uv)) radiance += a.rgb * u_world;
+        if (!grid_trace(ray_origin(s, wi), wi, 0.0, GRID_INFINITY, true, t, hit, uv)) radiance += a.rgb * world_radiance(wi);
     }
     return radiance;
 }
@@ -138,7 +110,7 @@ void main() {
                 grid_ray_mask = RAY_VISIBLE_GLOSSY;
             }
             float t; uint hit; vec2 uv;
-            if (!grid_trace(bounce_origin(s, d), d, 0.0, GRID_INFINITY, false, t, hit, uv)) { colour = u_world; break; }
+            if (!grid_trace(bounce_origin(s, d), d, 0.0, GRID_INFINITY, false, t, hit, uv)) { colour = world_radiance(d); break; }
             owner = scene_instance(hit, grid_hit_instance);
             s = hit_surface(hit, grid_hit_instance, uv, d, front);
         }

@@ -1,0 +1,166 @@
+"""Path-traced diffuse light: Cycles' Diffuse Direct, Diffuse Indirect and Diffuse Color.
+
+Definitions, per pixel whose camera ray hits a surface (background pixels are 0), with
+Cycles' meaning so that a compositor set-up built for Cycles' passes takes these:
+  - ``diffuse_color``: the diffuse colour of the surface the pixel sees (a Diffuse
+    BSDF's Color, a Principled BSDF's Base Color x (1 - metallic) x (1 - transmission));
+  - ``diffuse_direct``: the light its diffuse BSDF reflects that reaches it straight
+    from a light, an emitting surface or the world, divided by its colour (colour-free);
+  - ``diffuse_indirect``: the same for light that bounced off other surfaces first, up
+    to the scene's diffuse bounces;
+  - ``gi``: (direct + indirect) x colour, the diffuse part of Cycles' Combined.
+The estimator and the conventions it shares with Cycles (clamps, Russian roulette,
+bounce counting) are in ``raytrace/diffuse.frag``. The light paths settings are the
+scene's (``SceneArrays.light_paths``), so defaults compare with defaults.
+
+Read approximately, and listed by object in the report (``scene.approximate_materials``,
+from extraction): paths end at glass-like surfaces, the specular layer of a Principled
+BSDF is not carried by the bounces (only its diffuse colour is), inputs driven by
+textures or other nodes read as their unlinked values.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import denoise, gl
+from ..gl_objects import GLObjects
+from ..graph import Frame, LayerSpec, Pass
+from ..gpu_layout import SHADING_ROW_BITS
+from ..params import Param
+from ..raytrace import lights as light_gpu
+from ..raytrace.emitters import emitter_texture, scene_emitters
+from ..raytrace.progressive import accumulate
+from ..raytrace.world import sampled_size, world_emits, world_textures
+from ..readback import place_in_output
+from .ao_common import camera_uniforms
+from .raytrace import RAY_REACH, RAY_SEED, RaySettings, denoised
+from .reflections import instance_shading
+
+RGB = ("R", "G", "B")
+DIFFUSE_SPECS = (
+    LayerSpec("diffuse_direct", "Diffuse Direct", RGB,
+              "path-traced direct diffuse light, colour-free, as Cycles' Diffuse Direct pass; 0 for background",
+              exr_pass_blender_4="DiffDir"),
+    LayerSpec("diffuse_indirect", "Diffuse Indirect", RGB,
+              "path-traced indirect diffuse light (the scene's diffuse bounces), colour-free, as Cycles' "
+              "Diffuse Indirect pass; 0 for background", exr_pass_blender_4="DiffInd"),
+    LayerSpec("diffuse_color", "Diffuse Color", RGB,
+              "diffuse colour of the surface each pixel sees, as Cycles' Diffuse Color pass; 0 for background",
+              exr_pass_blender_4="DiffCol"),
+    LayerSpec("gi", "GI", RGB, "diffuse light x diffuse colour: (direct + indirect) x colour, the diffuse part "
+              "of Cycles' Combined; 0 for background"),
+)
+
+
+def shining(lights):
+    """The lights that give any light (a light of zero power or colour costs a shadow ray
+    per vertex for nothing)."""
+    return lights.subset((lights.color > 0).any(axis=1))
+
+
+def emits_light(scene) -> bool:
+    """Whether anything in the scene can light a surface: a light, the world, an emitter."""
+    emission = scene.instance_shading.emission if scene.instance_shading is not None else np.zeros((0, 3))
+    return shining(scene.lights).count > 0 or world_emits(scene) or bool((emission > 0).any())
+
+
+class DiffusePass(Pass):
+    """Unbiased with ``denoise=off`` against Cycles' passes (``tests/test_diffuse.py``)."""
+
+    name = "diffuse"
+    # surfaces: the denoiser's guides (the camera rays' hits)
+    needs = ("grid", "surfaces")
+    makes = tuple(spec.name for spec in DIFFUSE_SPECS)
+    layers = DIFFUSE_SPECS
+    parameters = {
+        "samples": Param(16, 1, 65536, "paths per pixel (each with one sample of every light at every vertex)"),
+        "batch": Param(4, 1, 256, "paths per pixel per draw (long draws can trip GPU watchdogs)"),
+        "seed": RAY_SEED,
+        **denoise.DENOISE_PARAMETERS,
+    }
+    Settings = RaySettings
+    presets = {
+        "low": {"samples": 2, "denoise": "fast"},
+        "medium": {"samples": 8, "denoise": "fast"},
+        "high": {"samples": 64, "denoise": "off"},
+        "ultra": {"samples": 256, "denoise": "off"},
+    }
+
+    def run(self, frame: Frame) -> None:
+        settings = self.settings(frame)
+        scene = frame.scene
+        camera = scene.camera
+        grid = frame.resources["grid"]
+        size = frame.resources["gbuffer"].size
+        paths = scene.light_paths
+        lit = emits_light(scene)
+        # Nothing emits: every light pass is 0; only the camera rays run, for the colour.
+        bounces = paths.diffuse_vertices if lit else -1
+        samples = settings.samples if lit else 1
+        with GLObjects() as scratch:
+            emitters = scene_emitters(scene)
+            shading_rows = instance_shading(scene)
+            shading_rows[:emitters.area_density.size, 1, 3] = emitters.area_density  # emitters.glsl's p_A
+            shading = scratch.own(gl.row_texture(shading_rows, SHADING_ROW_BITS, "f4"))
+            used = shining(scene.lights)
+            lights, light_uniforms = light_gpu.light_texture(used)
+            scratch.own(lights)
+            emitter_rows, emitter_uniforms = emitter_texture(emitters)
+            scratch.own(emitter_rows)
+            world, world_uniforms = world_textures(scene, scratch)
+            sums = accumulate(
+                "raytrace/diffuse.frag", size, samples, settings.batch,
+                {**grid.textures(), "u_instance_shading": shading, "u_lights": lights, "u_emitters": emitter_rows,
+                 **world},
+                {**grid.uniforms(), **camera_uniforms(frame, size), **light_uniforms, **emitter_uniforms,
+                 **world_uniforms, "u_clip": (float(camera.clip_start), float(camera.clip_end)), "u_bounces": bounces,
+                 "u_clamp_direct": float(paths.clamp_direct), "u_clamp_indirect": float(paths.clamp_indirect),
+                 "u_roulette_from": paths.roulette_from,
+                 "u_seed": settings.seed & 0xFFFFFFFF},
+                outputs=3,
+            )
+        counted = sums[..., 3:4]
+        mean = lambda rgb: np.divide(rgb, counted, out=np.zeros_like(rgb), where=counted > 0).astype(np.float32)
+        colour = sums[..., 8:11]
+        # Direct light has edges the guides do not hold (a light's cast shadow on a flat
+        # floor): it stops at luminance on every level. Indirect light is smooth, and its
+        # samples heavy-tailed: a luminance stop on the first levels would reject the
+        # rare bright paths and darken it (measured at 1 path: -0.068 of a 0.51 mean with
+        # a stop on every level, -0.008 without one on the first two).
+        direct = denoised(frame, "diffuse_direct", settings, mean(sums[..., 0:3]), (0.0, np.inf),
+                          denoise.IMAGE_LUMINANCE_STOPS)
+        indirect = denoised(frame, "diffuse_indirect", settings, mean(sums[..., 4:7]), (0.0, np.inf),
+                            denoise.LUMINANCE_STOPS)
+        layers = {"diffuse_direct": direct, "diffuse_indirect": indirect, "diffuse_color": colour,
+                  "gi": (direct + indirect) * colour}
+        for name, image in layers.items():
+            frame.resources[name] = place_in_output(frame, image[::-1].astype(np.float32), 0.0)
+        frame.notes["diffuse"] = {
+            "diffuse_bounces": paths.diffuse_vertices, "clamp_direct": paths.clamp_direct,
+            "clamp_indirect": paths.clamp_indirect, "lights": used.count,
+            **({"lights_skipped": {"no power": sorted(set(scene.lights.names) - set(used.names))}}
+               if used.count < scene.lights.count else {}),
+            "emitters": {"objects": emitters.objects, "triangles": emitters.count},
+            "world": world_note(scene),
+            **({} if lit else {"skipped": "nothing emits light (no lights, a black world, no emitters): "
+                               "direct and indirect are 0, no paths traced"}),
+        }
+
+
+def world_note(scene) -> str | list:
+    """What the report says of the world's light."""
+    if scene.world_map is not None:
+        h, w, _ = scene.world_map.radiance.shape
+        sw, sh = sampled_size(scene.world_map)
+        return f"environment texture {scene.world_map.name!r} ({w}x{h}, sampled at {sw}x{sh}), importance sampled"
+    return list(scene.world_color) if world_emits(scene) else "black: no light from it"
+
+
+def reach_of_paths(frame: Frame, visible):
+    """Bounces go anywhere: the whole scene."""
+    return None
+
+
+for _spec in DIFFUSE_SPECS:
+    RAY_REACH[_spec.name] = reach_of_paths
