@@ -79,6 +79,13 @@ TOLERANCES = {"ultra": 0.01, "high": 0.04, "medium": 0.12, "low": 0.35}
 IMPROVES = 0.002  # a quality value is kept only if it lowers the score by this share
 TIME_CAP = 8.0  # the cost path stops past this many times the medium preset's time ...
 PATIENCE = 4  # ... or after this many steps without improvement
+# Settings below these are never presets, whatever their RMSE: GTAO's per-pixel slice
+# rotations repeat over a 4x4 tile that its denoise box (blur radius 2) averages
+# exactly, as XeGTAO's denoise pass belongs to it (below it the tile shows as a regular
+# dither, tests/test_ao_gtao.py measures it), and with one slice each tile cell holds a
+# single direction, so where that direction starts meeting an occluder the tile's mean
+# steps from tile to tile: blocks of 8 or 16 pixels at reduced resolution.
+FLOORS = {"ao_gtao": {"blur_radius": 2, "slices": 2}}
 OUT = ROOT / "docs" / "measurements"
 
 
@@ -173,7 +180,8 @@ def tune(layer: str, cases, repeat: int) -> dict:
             break
     chosen_quality = {n: current[n] for n in quality}
 
-    ladders = {n: ladder(n, params[n]) for n in cost}
+    floors = FLOORS.get(layer, {})
+    ladders = {n: [v for v in ladder(n, params[n]) if v >= floors.get(n, v)] for n in cost}
     position = {n: 0 for n in cost}
     settings = lambda pos: {**chosen_quality, **{n: ladders[n][i] for n, i in pos.items()}}  # noqa: E731
     here = objective(settings(position))
@@ -196,17 +204,25 @@ def tune(layer: str, cases, repeat: int) -> dict:
             best_on_path, stale = here["score"], 0
         else:
             stale += 1
-    evaluated = [r for r in objective.seen.values()
-                 if not r.get("inadmissible") and all(r["values"].get(n) == v for n, v in chosen_quality.items())]
+    return {"quality": chosen_quality, "medium_before": medium, "score_before": objective(medium)["score"],
+            "evaluations": list(objective.seen.values()),
+            **tiers_of(layer, list(objective.seen.values()), chosen_quality, params)}
+
+
+def tiers_of(layer: str, evaluations: list, chosen_quality: dict, params) -> dict:
+    """The Pareto front of the admissible settings measured with the chosen quality
+    values, each tier's pick on it and its preset."""
+    floors = FLOORS.get(layer, {})
+    evaluated = [r for r in evaluations
+                 if not r.get("inadmissible") and all(r["values"].get(n) == v for n, v in chosen_quality.items())
+                 and all(r["values"].get(n, f) >= f for n, f in floors.items())]
     front = [evaluated[i] for i in pareto_front([(r["seconds"], r["score"]) for r in evaluated])]
     best_score = min(r["score"] for r in front)
     tiers = {}
     for tier, tolerance in TOLERANCES.items():
         pick = next(r for r in front if r["score"] <= best_score * (1 + tolerance))
         tiers[tier] = {"values": pick["values"], "score": pick["score"], "mae": pick["mae"], "seconds": pick["seconds"]}
-    return {"quality": chosen_quality, "medium_before": medium, "score_before": objective(medium)["score"],
-            "evaluations": list(objective.seen.values()), "front": front, "tiers": tiers,
-            "presets": {tier: preset_of(t["values"], params) for tier, t in tiers.items()}}
+    return {"front": front, "tiers": tiers, "presets": {tier: preset_of(t["values"], params) for tier, t in tiers.items()}}
 
 
 def preset_of(values: dict, params) -> dict:

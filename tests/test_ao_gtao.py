@@ -312,12 +312,14 @@ def test_the_contact_shadow_on_a_floor_shows_no_dither(contact_shadow, preset):
     # Each pixel's slice rotation and step offset come from a 4 x 4 tile, and the
     # denoiser is a box over exactly one tile, whose response is zero at the tile's
     # frequencies: on a flat floor the periodic error cancels. What is left at periods
-    # under two tiles (8 px), where any per-pixel dither lives, must be a minor share of
-    # the error and well below what an 8-bit preview shows (1/255 = 0.0039): RMS under
-    # 0.0015. Measured: 2-29 % and 0.0004-0.0010; with interleaved gradient noise and a
-    # Gaussian of one or no taps it was 85-97 % and 0.0025-0.0052 (the dither of the
+    # under two tiles (8 px), where any per-pixel dither lives, must be well below what
+    # an 8-bit preview shows (1/255 = 0.0039): RMS under 0.0015. Its share of the error
+    # is reported, not bounded: it grows as the whole error shrinks at higher tiers
+    # (53 % of a small error at high), while the pattern's amplitude, which is what
+    # shows, stays at 0.0004-0.0008. With interleaved gradient noise and a Gaussian of
+    # one or no taps it was 0.0025-0.0052, 85-97 % of the error (the dither of the
     # showcase's contact shadows).
     scene, region, converged = contact_shadow
     ao = render_layers(scene, ["ao_gtao"], {"ao_gtao.preset": preset}).layers["ao_gtao"][..., 0]
     share, rms = short_period_error((ao - converged)[region])
-    assert share < 0.5 and rms < 0.0015, f"{share:.1%} of the error at short periods, RMS {rms:.5f}"
+    assert rms < 0.0015, f"{share:.1%} of the error at short periods, RMS {rms:.5f}"

@@ -69,6 +69,7 @@ FRAGMENT_PROGRAMS = [name for name in PROGRAMS if name.endswith(".frag")]
 def test_no_program_samples_more_textures_than_every_gl_4_1_driver_has(name):
     source = gl.program_source(name)
     samplers = set(re.findall(r"^\s*uniform\s+[iu]?sampler\w+\s+(\w+)\s*;", source, re.MULTILINE))
-    prog = gl.program(VERTEX_SHADER_OF.get(name, "common/fullscreen.vert"), name)
+    with gl.current():
+        prog = gl.program(VERTEX_SHADER_OF.get(name, "common/fullscreen.vert"), name)
     active = sorted(s for s in samplers if s in prog)
     assert len(active) <= FRAGMENT_SAMPLERS_GUARANTEED, f"{name} samples {len(active)} textures: {active}"

@@ -100,20 +100,15 @@ class GTAOPass(Pass):
                              f"{GTAO_NOISE_PERIOD}x{GTAO_NOISE_PERIOD} noise tile exactly; more adds a Gaussian (0: off, the raw estimate)"),
     }
     Settings = GTAOSettings
-    # Measured against Cycles at 1920x1080 (stairs_columns, smooth_lowpoly; README): the
-    # error is mostly what a depth buffer cannot see, and of the rest steps matter more
-    # than slices (the noise tile gives each pixel's slices 15 other rotations in the
-    # denoiser: 2 x 4 and 4 x 4 differ by 0.0002 in MAE) or full resolution (0.0002 at
-    # 2 x 4). One slice would do for the mean, but then each tile cell holds a single
-    # direction, and where that direction starts or stops meeting an occluder the
-    # tile's mean steps every tile: blocks of 8 pixels at half resolution. So two
-    # slices, more steps per tier, and full resolution for the detail (creases, small
-    # features) that half resolution blurs.
+    # scripts/tune_ao.py's result at 960x540 (docs/measurements/tuning.json;
+    # tests/test_tuning.py checks it): the cheapest settings within each tier's
+    # tolerance of the best RMSE found against Cycles, with the denoise box over the
+    # noise tile always on and at least two slices (scripts/tune_ao.py FLOORS says why).
     presets = {
-        "low": {"blur_tolerance": 0.005, "slices": 2, "steps": 4, "resolution": 0.5},
-        "medium": {"blur_tolerance": 0.005, "slices": 2, "steps": 6, "resolution": 0.5},
-        "high": {"blur_tolerance": 0.005, "slices": 3, "steps": 8},
-        "ultra": {"blur_tolerance": 0.005, "slices": 4, "steps": 16},
+        "low": {"blur_tolerance": 0.005, "resolution": 0.25},
+        "medium": {"blur_tolerance": 0.005, "steps": 16, "resolution": 0.5, "blur_radius": 3},
+        "high": {"blur_tolerance": 0.005, "steps": 16, "blur_radius": 3},
+        "ultra": {"blur_tolerance": 0.005, "steps": 32, "blur_radius": 3},
     }
 
     def run(self, frame: Frame) -> None:
