@@ -9,31 +9,28 @@ Cycles is the estimators', not the materials'.
 import numpy as np
 
 
-def diffuse_material(name, colour):
+def shader_material(name, shader: str, **inputs):
+    """A material whose surface is one shader node (``ShaderNodeBsdfDiffuse``, ...) with
+    the given input values (a colour as an RGB triple)."""
     import bpy
 
     mat = bpy.data.materials.new(name)
     mat.use_nodes = True
     nodes = mat.node_tree.nodes
     nodes.clear()
-    bsdf, out = nodes.new("ShaderNodeBsdfDiffuse"), nodes.new("ShaderNodeOutputMaterial")
-    bsdf.inputs["Color"].default_value = (*colour, 1.0)
-    mat.node_tree.links.new(bsdf.outputs[0], out.inputs["Surface"])
+    node, out = nodes.new(shader), nodes.new("ShaderNodeOutputMaterial")
+    for key, value in inputs.items():
+        node.inputs[key].default_value = (*value, 1.0) if isinstance(value, tuple) else value
+    mat.node_tree.links.new(node.outputs[0], out.inputs["Surface"])
     return mat
+
+
+def diffuse_material(name, colour):
+    return shader_material(name, "ShaderNodeBsdfDiffuse", Color=tuple(colour))
 
 
 def emission_material(name, colour, strength):
-    import bpy
-
-    mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
-    nodes = mat.node_tree.nodes
-    nodes.clear()
-    emission, out = nodes.new("ShaderNodeEmission"), nodes.new("ShaderNodeOutputMaterial")
-    emission.inputs["Color"].default_value = (*colour, 1.0)
-    emission.inputs["Strength"].default_value = strength
-    mat.node_tree.links.new(emission.outputs[0], out.inputs["Surface"])
-    return mat
+    return shader_material(name, "ShaderNodeEmission", Color=tuple(colour), Strength=float(strength))
 
 
 def cornell_scene(width=64, height=48, lit_by="lamps"):
