@@ -43,7 +43,7 @@ from gilayers_dev.compare import COVERED_BELOW, silhouettes
 from gi_layers.core.graph import INPUTS
 from gi_layers.core.passes import GRAPH
 from gi_layers.core.render import render_layers
-from gi_layers.core.scene import Light, Lights, SceneArrays, build_mesh
+from gi_layers.core.scene import DEFAULT_ALBEDO, InstanceShading, Light, Lights, SceneArrays, build_mesh
 from synthetic import aligned_box, planar_quad, rotation_x, translation
 from synthetic_ao import render_raw
 
@@ -86,6 +86,9 @@ def stage_lights():
 
 
 LIT_WORLD = (0.25, 0.3, 0.4)
+# Lit, the thin plate (every case's third object) emits too: the diffuse passes sample
+# it as a light, and its radiance, unlike a lamp's power, is the same at every unit.
+EMITTING_INSTANCE, LIT_EMISSION = 2, (1.5, 1.2, 0.9)
 
 
 def lights_to_camera(world_to_camera, unit):
@@ -109,9 +112,9 @@ def stage(objects=None, offset=(0.0, 0.0, 0.0), unit=1.0, clip=(0.01, 100.0), li
     """The scene every case starts from: a floor, a box and a thin plate seen from 50
     degrees above the floor, 5 units away; everything (camera too) scaled by ``unit``
     and moved by ``offset``. ``camera`` overrides Camera settings. ``lit``: with
-    ``stage_lights`` (moved and scaled alike) and a grey-blue world, where ``shadow_rt``
-    and ``reflection_rt`` vary over the frame; unlit, the world is black and they are
-    1 and 0 everywhere."""
+    ``stage_lights`` (moved and scaled alike), a grey-blue world and an emitting plate,
+    where ``shadow_rt``, ``reflection_rt`` and the diffuse light vary over the frame;
+    unlit, the world is black and they are 1, 0 and 0 everywhere."""
     place = translation(*offset)
     camera_to_world = camera.pop("camera_to_world", place @ rotation_x(np.radians(50)) @ translation(0, 0, 5 * unit))
     settings = {"resolution": SIZE, "clip_start": clip[0] * unit, "clip_end": clip[1] * unit,
@@ -130,6 +133,10 @@ def stage(objects=None, offset=(0.0, 0.0, 0.0), unit=1.0, clip=(0.01, 100.0), li
     if lit:
         scene.lights = lights_to_camera(world_to_camera @ place, unit)
         scene.world_color = LIT_WORLD
+        count = len(instance_mesh)
+        emission = np.zeros((count, 3))
+        emission[EMITTING_INSTANCE] = LIT_EMISSION
+        scene.instance_shading = InstanceShading(np.full((count, 3), DEFAULT_ALBEDO), emission, np.zeros(count))
     return scene
 
 
