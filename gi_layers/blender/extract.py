@@ -425,6 +425,13 @@ def lights_from_depsgraph(depsgraph, world_to_camera: np.ndarray) -> Lights:
     )
 
 
+def noted(approximate: dict | None, reason: str, who: str) -> None:
+    """List ``who`` under ``reason`` in ``approximate`` (what extraction reads only
+    approximately, for the report), unless there is no such list."""
+    if approximate is not None:
+        approximate.setdefault(reason, []).append(who)
+
+
 def shading_of_instances(depsgraph, instance_names: list[str], approximate: dict | None = None) -> InstanceShading:
     """Albedo, emission and glass IOR of each instance's object, from its first material.
     ``approximate`` (if given) gets, per reason a material is read approximately, the
@@ -438,11 +445,10 @@ def shading_of_instances(depsgraph, instance_names: list[str], approximate: dict
             slots = [slot.material for slot in ob.material_slots if slot.material is not None]
             material = slots[0] if slots else None
             if approximate is not None and len({slot.material for slot in ob.material_slots}) > 1:
-                approximate.setdefault("several materials: the first is read", []).append(name)
+                noted(approximate, "several materials: the first is read", name)
         by_name[name] = material_shading(material)
-        if approximate is not None:
-            for reason in material_approximations(material):
-                approximate.setdefault(reason, []).append(name)
+        for reason in material_approximations(material) if approximate is not None else ():
+            noted(approximate, reason, name)
     table = [by_name[name] for name in instance_names]
     return InstanceShading(
         albedo=np.array([t[0] for t in table], np.float32).reshape(-1, 3),
@@ -565,7 +571,7 @@ def world_color(world, approximate: dict | None = None) -> tuple:
     it reads only approximately goes to ``approximate`` under ``WORLD``: a world shader
     other than a Background node (read as black), a colour or strength from another node
     than an Environment Texture (read as the unlinked value)."""
-    note = (lambda reason: approximate.setdefault(reason, []).append(WORLD)) if approximate is not None else (lambda r: None)
+    note = lambda reason: noted(approximate, reason, WORLD)  # noqa: E731
     if world is None:
         return (0.0, 0.0, 0.0)
     tree = world.node_tree if _uses_nodes(world) else None
@@ -605,7 +611,7 @@ def world_map(world, approximate: dict | None = None):
     if colour is None or not colour.is_linked or colour.links[0].from_node.type != "TEX_ENVIRONMENT":
         return None
     node = colour.links[0].from_node
-    note = (lambda reason: approximate.setdefault(reason, []).append(WORLD)) if approximate is not None else (lambda r: None)
+    note = lambda reason: noted(approximate, reason, WORLD)  # noqa: E731
     if node.image is None or not node.image.has_data and not _load(node.image):
         note("environment texture without an image: read as black")
         return WorldMap(np.zeros((1, 1, 3), np.float32), name="")

@@ -59,12 +59,6 @@ def shining(lights):
     return lights.subset((lights.color > 0).any(axis=1))
 
 
-def emits_light(scene) -> bool:
-    """Whether anything in the scene can light a surface: a light, the world, an emitter."""
-    emission = scene.instance_shading.emission if scene.instance_shading is not None else np.zeros((0, 3))
-    return shining(scene.lights).count > 0 or world_emits(scene) or bool((emission > 0).any())
-
-
 class DiffusePass(Pass):
     """Unbiased with ``denoise=off`` against Cycles' passes (``tests/test_diffuse.py``)."""
 
@@ -94,16 +88,16 @@ class DiffusePass(Pass):
         grid = frame.resources["grid"]
         size = frame.resources["gbuffer"].size
         paths = scene.light_paths
-        lit = emits_light(scene)
-        # Nothing emits: every light pass is 0; only the camera rays run, for the colour.
+        used, emitters, world_lit = shining(scene.lights), scene_emitters(scene), world_emits(scene)
+        # Nothing emits (no light, no emitter diffuse rays see, a black world): every
+        # light pass is 0; only the camera rays run, for the colour.
+        lit = used.count > 0 or emitters.count > 0 or world_lit
         bounces = paths.diffuse_vertices if lit else -1
         samples = settings.samples if lit else 1
         with GLObjects() as scratch:
-            emitters = scene_emitters(scene)
             shading_rows = instance_shading(scene)
             shading_rows[:emitters.area_density.size, 1, 3] = emitters.area_density  # emitters.glsl's p_A
             shading = scratch.own(gl.row_texture(shading_rows, SHADING_ROW_BITS, "f4"))
-            used = shining(scene.lights)
             lights, light_uniforms = light_gpu.light_texture(used)
             scratch.own(lights)
             emitter_rows, emitter_uniforms = emitter_texture(emitters)
@@ -142,19 +136,19 @@ class DiffusePass(Pass):
             **({"lights_skipped": {"no power": sorted(set(scene.lights.names) - set(used.names))}}
                if used.count < scene.lights.count else {}),
             "emitters": {"objects": emitters.objects, "triangles": emitters.count},
-            "world": world_note(scene),
+            "world": world_note(scene, world_lit),
             **({} if lit else {"skipped": "nothing emits light (no lights, a black world, no emitters): "
                                "direct and indirect are 0, no paths traced"}),
         }
 
 
-def world_note(scene) -> str | list:
-    """What the report says of the world's light."""
+def world_note(scene, world_lit: bool) -> str | list:
+    """What the report says of the world's light (``world_lit``: whether it gives any)."""
     if scene.world_map is not None:
         h, w, _ = scene.world_map.radiance.shape
         sw, sh = sampled_size(scene.world_map)
         return f"environment texture {scene.world_map.name!r} ({w}x{h}, sampled at {sw}x{sh}), importance sampled"
-    return list(scene.world_color) if world_emits(scene) else "black: no light from it"
+    return list(scene.world_color) if world_lit else "black: no light from it"
 
 
 def reach_of_paths(frame: Frame, visible):

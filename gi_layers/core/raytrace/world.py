@@ -26,12 +26,17 @@ from .emitters import LUMINANCE
 MAP_WIDTH_LIMIT = 2048
 
 
+def reduction(world_map: WorldMap) -> int:
+    """The side of the pixel blocks the map is box-filtered by (1: none)."""
+    return max(1, int(np.ceil(world_map.radiance.shape[1] / MAP_WIDTH_LIMIT)))
+
+
 def reduced(world_map: WorldMap) -> np.ndarray:
     """The map's radiance, box-filtered to at most ``MAP_WIDTH_LIMIT`` wide (the last
     block of a row or column averages the pixels it has)."""
     radiance = world_map.radiance
-    factor = int(np.ceil(radiance.shape[1] / MAP_WIDTH_LIMIT))
-    if factor <= 1:
+    factor = reduction(world_map)
+    if factor == 1:
         return radiance
     rows = np.arange(0, radiance.shape[0], factor)
     columns = np.arange(0, radiance.shape[1], factor)
@@ -79,7 +84,7 @@ def world_textures(scene: SceneArrays, owner: GLObjects) -> tuple[dict, dict]:
 
 def sampled_size(world_map: WorldMap) -> tuple[int, int]:
     """(width, height) of the map as it is sampled."""
-    factor = max(1, int(np.ceil(world_map.radiance.shape[1] / MAP_WIDTH_LIMIT)))
+    factor = reduction(world_map)
     h, w = world_map.radiance.shape[:2]
     return -(-w // factor), -(-h // factor)
 
