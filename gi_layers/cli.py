@@ -280,6 +280,8 @@ def cmd_render(args) -> int:
         output_files.write_json(temporaries[-1], report)
     for line in report.get("warnings", ()):
         print(f"gilayers: warning: {line} (listed in {report_path})", file=sys.stderr)
+    for choice in report.get("choices", {}).values():  # what a layer that picks its method picked, and why
+        print(f"gilayers: {choice['line']}")
     print(f"wrote {out} ({', '.join(result.layers)}) in {report['total_seconds'] + extraction:.3f} s")
     return 0
 

@@ -64,9 +64,10 @@ def test_settings_offer_every_layer_have_tooltips_and_are_saved(registered, tmp_
     scenes.empty_file()
     settings = bpy.context.view_layer.gi_layers
     rna = settings.bl_rna.properties
-    assert {item.identifier for item in rna["ao_method"].enum_items} == {
-        n for n in GRAPH.layer_specs if n.startswith("ao_")}
-    offered = {n for n in GRAPH.layer_specs if not n.startswith("ao_")}
+    ao_layers = {n for n in GRAPH.layer_specs if n.startswith("ao_")} | {"ao"}  # "ao": Auto
+    assert {item.identifier for item in rna["ao_method"].enum_items} == ao_layers
+    assert rna["ao_method"].enum_items[0].identifier == "ao" and rna["ao_method"].enum_items[0].name == "Auto"
+    offered = set(GRAPH.layer_specs) - ao_layers
     assert {p[len("layer_"):] for p in rna.keys() if p.startswith("layer_")} == offered - {"color_darkened"}
     assert all(rna[p].description for p in rna.keys() if p not in ("rna_type", "name"))
     settings.enabled, settings.ao_method, settings.preset = True, "ao_ssao", "HIGH"

@@ -25,6 +25,7 @@ RESOLUTIONS = (("PRESET", "Preset", "the preset's AO resolution", 0),
                ("0.5", "Half", "AO at half the output resolution, upsampled depth-aware", 2),
                ("0.25", "Quarter", "AO at a quarter of the output resolution, upsampled depth-aware", 3))
 DEFAULT_METHOD = "ao_gtao"
+AUTO_METHOD = "ao"  # the layer that picks its method per frame (core/passes/ao_auto.py)
 DENOISE_HELP = {"off": "no denoising: the raw, unbiased estimate",
                 "fast": "edge-aware a-trous filter guided by the surfaces (GLSL)",
                 "quality": "Open Image Denoise, the library behind Blender's Denoise node"}
@@ -36,9 +37,19 @@ def _graph():
     return GRAPH
 
 
+def is_ao_layer(name: str) -> bool:
+    """The AO layers: the methods (``ao_*``) and ``ao``, which picks one per frame."""
+    return name == AUTO_METHOD or name.startswith("ao_")
+
+
 def ao_methods() -> list[str]:
-    """AO layers (``ao_*``) in the graph's order: the choices of the Method menu."""
-    return [name for name in _graph().layer_specs if name.startswith("ao_")]
+    """AO layers in the graph's order, ``ao`` (Auto) first: the choices of the Method menu."""
+    names = [name for name in _graph().layer_specs if is_ao_layer(name)]
+    return sorted(names, key=lambda name: name != AUTO_METHOD)
+
+
+def _method_label(name: str) -> str:
+    return "Auto" if name == AUTO_METHOD else name[3:].upper()
 
 
 def extra_layers() -> list[str]:
@@ -46,7 +57,7 @@ def extra_layers() -> list[str]:
     has no colour image to give them before it has rendered (``color_darkened``)."""
     names = []
     for name in _graph().layer_specs:
-        if name.startswith("ao_"):
+        if is_ao_layer(name):
             continue
         try:
             _graph().plan([name])
@@ -84,7 +95,7 @@ def _settings_class():
         "ao_method": bpy.props.EnumProperty(
             name="Method",
             description="How ambient occlusion is computed",
-            items=[(name, name[3:].upper(), graph.layer_specs[name].description, _stable_number(name))
+            items=[(name, _method_label(name), graph.layer_specs[name].description, _stable_number(name))
                    for name in methods],
             default=DEFAULT_METHOD if DEFAULT_METHOD in methods else methods[0]),
         "preset": bpy.props.EnumProperty(
@@ -154,7 +165,8 @@ def request(settings, names=None) -> tuple[list[str], dict]:
     values: dict = {"preset": settings.preset.lower()}
     if not settings.use_world_distance:
         values["ao_distance"] = settings.ao_distance
-    for p in _graph().plan(names).passes:
+    plan = _graph().plan(names)
+    for p in (*plan.passes, *plan.optional):  # the methods Auto may pick get them too
         if settings.use_custom_samples:
             sample = next((k for k in SAMPLE_PARAMETERS if k in p.parameters), None)
             if sample is not None:

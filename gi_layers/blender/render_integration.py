@@ -39,6 +39,9 @@ GROUP_PREFIX = "GI Layers"
 # The warnings of each view layer's current frame (its report's "warnings"), keyed by
 # its settings' address, for the panel to show; a session's state, not saved.
 _WARNINGS: dict[int, list[str]] = {}
+# The same frame's choices of a layer that picks its method (``ao``: its report's
+# ``choices``), one line each, for the panel.
+_CHOICES: dict[int, list[str]] = {}
 AO_SOCKET = "AO"
 SOCKET_TYPES = {1: "NodeSocketFloat", 3: "NodeSocketVector", 4: "NodeSocketColor"}
 
@@ -158,6 +161,7 @@ def update_group(view_layer, report: dict) -> None:
     layer: ``AO`` (the chosen method) first, then each layer under its EXR pass name.
     The report's warnings become the ones the panel shows (``warnings``)."""
     _WARNINGS[view_layer.gi_layers.as_pointer()] = list(report.get("warnings", ()))
+    _CHOICES[view_layer.gi_layers.as_pointer()] = [c["line"] for c in report.get("choices", {}).values()]
     group = ensure_group(view_layer)
     image_node = _image_node(group)
     path = report["exr"]
@@ -178,7 +182,8 @@ def update_group(view_layer, report: dict) -> None:
         exr_pass = spec.exr_pass_in(bpy.app.version)  # as Cycles names that pass in this Blender
         if name == view_layer.gi_layers.ao_method:
             wanted.append((AO_SOCKET, exr_pass, len(spec.channels)))
-        wanted.append((exr_pass, exr_pass, len(spec.channels)))
+        if exr_pass != AO_SOCKET or name != view_layer.gi_layers.ao_method:  # ``ao``'s pass is the AO socket
+            wanted.append((exr_pass, exr_pass, len(spec.channels)))
     outputs = [item for item in group.interface.items_tree if getattr(item, "in_out", None) == "OUTPUT"]
     for item in outputs:
         if item.name not in {w[0] for w in wanted}:
@@ -207,6 +212,11 @@ def warnings(settings) -> list[str]:
     """The warnings of the frame whose layers the view layer's node shows (``settings``:
     its ``gi_layers``), for the panel."""
     return _WARNINGS.get(settings.as_pointer(), [])
+
+
+def choices(settings) -> list[str]:
+    """What the layers that pick their method picked for that frame, and why."""
+    return _CHOICES.get(settings.as_pointer(), [])
 
 
 def compositor_tree(scene, create: bool = True):

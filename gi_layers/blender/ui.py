@@ -25,6 +25,14 @@ def draw_warnings(layout, lines: list[str]) -> None:
             col.label(text=part, icon="ERROR" if i == 0 else "BLANK1")
 
 
+def draw_choices(layout, lines: list[str]) -> None:
+    """The method the Auto AO layer ran for the current frame and why, wrapped."""
+    col = layout.column(align=True)
+    for line in lines:
+        for i, part in enumerate(textwrap.wrap(line, WARNING_COLUMNS)):
+            col.label(text=part, icon="INFO" if i == 0 else "BLANK1")
+
+
 def draw_settings(layout, settings, scene) -> None:
     layout.use_property_split = True
     layout.use_property_decorate = False
@@ -38,6 +46,7 @@ def draw_settings(layout, settings, scene) -> None:
     col = layout.column()
     col.active = settings.use_ao
     col.prop(settings, "ao_method")
+    draw_choices(col, render_integration.choices(settings) if settings.ao_method == properties.AUTO_METHOD else [])
     col.prop(settings, "preset")
     col.prop(settings, "use_world_distance")
     row = col.row()

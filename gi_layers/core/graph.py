@@ -5,6 +5,12 @@ or a *layer*, a numpy array the user can ask for (``depth``). Each resource has 
 producer. Asking for layers walks back through the producers, so a pass no requested
 layer depends on is never run, and nothing it would upload or build is touched.
 
+A pass that picks between producers at run time (``ao``: one AO method, chosen from
+what the frame's G-buffer shows) names what it may pick in ``may_need``; the plan lists
+those passes as ``optional``, and the pass asks for its pick through ``frame.need``,
+which runs the pick's producers then, each at most once per frame, so the others are
+never run and a pick that another requested layer also needs is made once.
+
 A need named ``input:<name>`` (``input:color``) is no pass' product but an array the
 caller hands in (``render_layers(..., inputs={"color": image})``, ``--color FILE``);
 planning a layer that needs an input the caller did not give is a user error.
@@ -13,7 +19,7 @@ planning a layer that needs an input the caller did not give is a user error.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import ClassVar, Collection, Sequence
+from typing import Callable, ClassVar, Collection, Sequence
 
 from .errors import GILayersError
 from .gl_objects import GLObjects
@@ -77,6 +83,11 @@ class Frame:
     inputs: dict = field(default_factory=dict)  # name -> caller's array (see INPUTS), checked
     # Layers the caller asked for: a pass making several may leave out the others.
     requested: frozenset = frozenset()
+    # resource -> its value, running its producers first if they have not run (set by
+    # the runner, ``render.render_layers``): how a pass gets one of its ``may_need``.
+    need: Callable[[str], object] | None = None
+    # What passes chose at run time and why, for the report (``choices.<layer>``).
+    choices: dict = field(default_factory=dict)
 
     @property
     def ao_distance(self) -> float:
@@ -94,12 +105,14 @@ class Pass:
 
     Subclasses set ``name``, ``needs`` (resources read) and ``makes`` (resources
     written), and implement ``run``, which reads ``frame.resources[need]`` and stores
-    each of ``makes`` there. ``layers`` describes those of ``makes`` that are layers.
+    each of ``makes`` there. ``may_need`` are resources of which ``run`` picks some at
+    run time and gets through ``frame.need`` (only those are made). ``layers`` describes those of ``makes`` that are layers.
     ``Settings`` types the ``parameters`` for ``run`` (``settings(frame)``).
     """
 
     name: ClassVar[str]
     needs: ClassVar[tuple[str, ...]] = ()
+    may_need: ClassVar[tuple[str, ...]] = ()
     makes: ClassVar[tuple[str, ...]] = ()
     layers: ClassVar[tuple[LayerSpec, ...]] = ()
     parameters: ClassVar[dict[str, Param]] = {}
@@ -126,6 +139,9 @@ class Plan:
     skipped: tuple[tuple[str, str], ...]
     layers: tuple[LayerSpec, ...]
     inputs: tuple[str, ...] = ()  # caller inputs the passes read
+    # Passes a pass of ``passes`` may run through ``frame.need`` (its ``may_need``), and
+    # only then: none of ``passes``.
+    optional: tuple[type[Pass], ...] = ()
 
 
 class PassGraph:
@@ -145,9 +161,16 @@ class PassGraph:
                 if spec.name not in p.makes:
                     raise ValueError(f"pass {p.name} describes layer {spec.name!r} it does not make")
                 self.layer_specs[spec.name] = spec
+            for need in p.may_need:
+                if need.startswith(INPUT_PREFIX):
+                    raise ValueError(f"pass {p.name} may need input {need!r}: inputs are planned, not picked")
             for need in p.needs:
                 if need.startswith(INPUT_PREFIX) and need[len(INPUT_PREFIX):] not in INPUTS:
                     raise ValueError(f"pass {p.name} needs unknown input {need!r}; known: {', '.join(INPUTS)}")
+        for p in self.passes:
+            for need in p.may_need:
+                if need not in self.producer:
+                    raise ValueError(f"pass {p.name} may need {need!r}, which nothing makes")
 
     def plan(self, requested: Sequence[str], inputs: Collection[str] = ()) -> Plan:
         """Passes to run, in dependency order, for ``requested`` layer names.
@@ -194,8 +217,29 @@ class PassGraph:
 
         for name in dict.fromkeys(requested):
             visit(name, name)
+        planned = list(order)
+        for p in planned:
+            for resource in p.may_need:
+                visit(resource, resource)
+        optional = tuple(p for p in order if p not in planned)
         skipped = tuple(
             (p.name, "no requested layer depends on it") for p in self.passes if p not in order
         )
         layers = tuple(self.layer_specs[name] for name in dict.fromkeys(requested))
-        return Plan(tuple(order), skipped, layers, tuple(used))
+        return Plan(tuple(planned), skipped, layers, tuple(used), optional)
+
+    def producers(self, resource: str) -> tuple[type[Pass], ...]:
+        """The passes that make ``resource``, in dependency order (what ``frame.need``
+        runs, less those already run)."""
+        order: list[type[Pass]] = []
+
+        def visit(name: str) -> None:
+            producer = self.producer[name]
+            if producer not in order:
+                for need in producer.needs:
+                    if not need.startswith(INPUT_PREFIX):
+                        visit(need)
+                order.append(producer)
+
+        visit(resource)
+        return tuple(order)

@@ -61,26 +61,26 @@ def render_layers(scene: SceneArrays, layers: Sequence[str], settings: dict | No
     inputs = dict(inputs or {})
     plan = GRAPH.plan(list(layers), inputs)
     settings = validate(settings or {}, GRAPH.passes)
-    denoise.check_settings(plan.passes, settings)
+    denoise.check_settings(plan.passes + plan.optional, settings)
     scene.require_geometry()
     used_inputs = check_inputs(scene, inputs, plan.inputs)
     started = time.perf_counter()
     frame = Frame(scene=scene, settings=settings, inputs=used_inputs,
                   requested=frozenset(spec.name for spec in plan.layers))
-    timings = []
+    runner = _Runner(frame)
     # Made current for this request and the previous context restored after: Blender
     # (its UI, its compositor) makes contexts of its own current on this thread too.
     with gl.current():
         try:
             for pass_class in plan.passes:
-                t0 = time.perf_counter()
-                pass_class().run(frame)
-                gl.finish()
-                timings.append({"name": pass_class.name, "seconds": time.perf_counter() - t0})
+                runner.run(pass_class)
             outputs = {spec.name: frame.resources[spec.name] for spec in plan.layers}
         finally:
             frame.release()
         gl_info = gl.renderer_info()
+    ran = {entry["name"] for entry in runner.timings}
+    skipped = [*plan.skipped, *((p.name, "a pass that picks at run time did not pick it") for p in plan.optional
+                                if p.name not in ran)]
     w, h = scene.camera.output_size()
     report = {
         "layers": {
@@ -90,17 +90,56 @@ def render_layers(scene: SceneArrays, layers: Sequence[str], settings: dict | No
             }
             for spec in plan.layers
         },
-        "passes": timings,
-        "skipped": [{"name": name, "why": why} for name, why in plan.skipped],
+        "passes": runner.timings,
+        "skipped": [{"name": name, "why": why} for name, why in skipped],
         "total_seconds": time.perf_counter() - started,
         "resolution": [w, h],
         "scene": {**scene.statistics(), **frame.notes},
         "gl": gl_info,
-        "settings": {p.name: p.values(frame) for p in plan.passes if p.parameters},
+        "settings": {p.name: p.values(frame) for p in (*plan.passes, *plan.optional) if p.parameters and p.name in ran},
         "ao_distance": frame.ao_distance,
     }
+    if frame.choices:
+        report["choices"] = frame.choices
     if frame.warnings:
         report["warnings"] = list(frame.warnings.values())
     if used_inputs:
         report["inputs"] = {name: {"shape": list(image.shape)} for name, image in used_inputs.items()}
     return RenderResult(outputs, plan.layers, report)
+
+
+class _Runner:
+    """Runs passes for one frame, each at most once, and times them.
+
+    A pass may ask for a resource while it runs (``frame.need``, for its ``may_need``):
+    its producers run then, inside it, and each pass' ``seconds`` is its own work, the
+    passes it ran that way excluded (they have their own entries), so the entries add
+    up to the frame. Each is timed after ``glFinish``: GPU work done, not queued.
+    """
+
+    def __init__(self, frame: Frame):
+        self.frame = frame
+        self.timings: list[dict] = []
+        self._ran: set = set()
+        self._inner = [0.0]  # seconds of passes run inside the one running, per nesting level
+        frame.need = self.need
+
+    def run(self, pass_class) -> None:
+        if pass_class in self._ran:
+            return
+        self._ran.add(pass_class)
+        self._inner.append(0.0)
+        t0 = time.perf_counter()
+        try:
+            pass_class().run(self.frame)
+            gl.finish()
+        finally:
+            elapsed = time.perf_counter() - t0
+            inner = self._inner.pop()
+            self._inner[-1] += elapsed
+        self.timings.append({"name": pass_class.name, "seconds": elapsed - inner})
+
+    def need(self, resource: str):
+        for pass_class in GRAPH.producers(resource):
+            self.run(pass_class)
+        return self.frame.resources[resource]

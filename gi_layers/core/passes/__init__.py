@@ -1,6 +1,7 @@
 """Every pass of GI Layers, in one graph. A new pass is one module here plus shaders."""
 
 from ..graph import PassGraph
+from .ao_auto import AOAutoPass
 from .depth_darkening import ColorDarkenedPass, DepthDarkeningPass
 from .diffuse import DiffusePass
 from .gbuffer import DepthLayerPass, GBufferPass, NormalLayerPass
@@ -14,4 +15,4 @@ from .shadows import ShadowRTPass
 from .ssao import SSAOPass
 
 GRAPH = PassGraph([GBufferPass, DepthLayerPass, NormalLayerPass, ScreenVisibilityPass, GuardBandPass, SSAOPass, HBAOPass, DepthDarkeningPass, ColorDarkenedPass, GTAOPass,
-                   GridPass, SurfacesPass, AORTPass, ShadowRTPass, ReflectionRTPass, DiffusePass])
+                   GridPass, SurfacesPass, AORTPass, ShadowRTPass, ReflectionRTPass, DiffusePass, AOAutoPass])
