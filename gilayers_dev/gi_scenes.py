@@ -2,8 +2,9 @@
 tests and ``scripts/bench_gi.py``): a Cornell-style box lit by lamps, the same box lit
 only by a small bright emitting sphere, and an open court under a sun and a sky.
 
-Diffuse BSDFs only, which the diffuse passes read exactly, so any difference from
-Cycles is the estimators', not the materials'.
+Diffuse BSDFs only, with constant colours or an image through a UV map, which the
+diffuse passes read exactly, so any difference from Cycles is the estimators', not the
+materials'.
 """
 
 import numpy as np
@@ -137,10 +138,63 @@ def sky_image(name="Sky", width=128, height=64, sun=(0.25, 0.8)):
     return image
 
 
+def checker_image(name="Checker", size=32, cells=4, colours=((0.75, 0.62, 0.42), (0.35, 0.3, 0.22))):
+    """An 8-bit sRGB checker of ``cells`` x ``cells`` squares of two sand colours (the
+    first in the bottom-left corner, linear values encoded), packed into the file; its
+    top row and right column a third colour, so a V or U flip moves colours."""
+    import bpy
+
+    from gi_layers.core.scene import srgb_to_linear
+
+    j, i = np.meshgrid(np.arange(size), np.arange(size), indexing="ij")
+    first = ((i * cells // size + j * cells // size) % 2 == 0)[..., None]
+    linear = np.where(first, np.array(colours[0]), np.array(colours[1]))
+    linear[-1, :], linear[:, -1] = (0.2, 0.45, 0.3), (0.2, 0.45, 0.3)
+    # Encode by inverting the decoding on a fine table: bytes are what Blender stores.
+    table = srgb_to_linear(np.arange(256) / 255.0)
+    encoded = np.abs(table[None, :] - linear.reshape(-1, 1)).argmin(axis=1).reshape(size, size, 3) / 255.0
+    rgba = np.concatenate([encoded, np.ones((size, size, 1))], axis=-1).astype(np.float32)
+    image = bpy.data.images.new(name, size, size, alpha=False)
+    image.colorspace_settings.name = "sRGB"
+    image.pixels.foreach_set(rgba.reshape(-1))
+    image.pack()
+    return image
+
+
+def textured_ground(ground, uv_scale=1 / 8):
+    """Give the court's ground a checker image through a UV map made for it (UV = the
+    corner's x, y times ``uv_scale``: the checker repeats, and UVs go negative)."""
+    import bpy
+
+    mesh = ground.data
+    uv_layer = mesh.uv_layers.new(name="Ground UV")
+    corners = np.empty(len(mesh.loops), np.int32)
+    mesh.loops.foreach_get("vertex_index", corners)
+    positions = np.empty(len(mesh.vertices) * 3, np.float32)
+    mesh.vertices.foreach_get("co", positions)
+    uv_layer.uv.foreach_set("vector", (positions.reshape(-1, 3)[corners, :2] * uv_scale).reshape(-1))
+    material = bpy.data.materials.new("Checker")
+    material.use_nodes = True
+    nodes = material.node_tree.nodes
+    nodes.clear()
+    bsdf, out = nodes.new("ShaderNodeBsdfDiffuse"), nodes.new("ShaderNodeOutputMaterial")
+    texture, uv_map = nodes.new("ShaderNodeTexImage"), nodes.new("ShaderNodeUVMap")
+    texture.image, uv_map.uv_map = checker_image(), uv_layer.name
+    links = material.node_tree.links
+    links.new(uv_map.outputs["UV"], texture.inputs["Vector"])
+    links.new(texture.outputs["Color"], bsdf.inputs["Color"])
+    links.new(bsdf.outputs[0], out.inputs["Surface"])
+    mesh.materials.clear()
+    mesh.materials.append(material)
+
+
 def hdri_court_scene(width=64, height=48, rotation_z=0.6):
     """The court under an Environment Texture sky (``sky_image``) turned by a Mapping
-    node, with its sun lamp too."""
+    node, with its sun lamp too, on a checker-textured ground (``textured_ground``)."""
+    import bpy
+
     scene = court_scene(width, height)
+    textured_ground(bpy.data.objects["Ground"])
     tree = scene.world.node_tree
     background = tree.nodes.get("Background")
     environment = tree.nodes.new("ShaderNodeTexEnvironment")

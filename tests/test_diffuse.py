@@ -2,6 +2,8 @@
 counting, Russian roulette, colour-free division), Cycles' clamp rule, what is skipped,
 and Cycles' own Diffuse Direct / Indirect / Color passes of a Cornell-style box."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -121,6 +123,14 @@ def agreement_keep(depth, colour):
     return covered & ~silhouettes(depth, jump=0.1) & ~dilate(colour_edge, 1)
 
 
+def surface_colours(arrays):
+    """The diffuse colour layer with every image replaced by its node's constant colour:
+    one colour per surface, whose changes are where surfaces meet."""
+    shading = dataclasses.replace(arrays.instance_shading, image=None, image_weight=None)
+    flat = dataclasses.replace(arrays, images=[], instance_shading=shading)
+    return diffuse(flat, samples=1, layers=["diffuse_color"]).layers["diffuse_color"]
+
+
 def assert_agrees_with_cycles(scene, arrays, samples=CYCLES_SAMPLES):
     """Two renders a side with different seeds: per pass and channel, relative bias
     within 4 standard errors and below 1 % of the mean, and mean D^2 within 1.35x what
@@ -132,9 +142,13 @@ def assert_agrees_with_cycles(scene, arrays, samples=CYCLES_SAMPLES):
               for seed in (5, 6)]
     colours = [o.layers["diffuse_color"] for o in ours]
     assert np.array_equal(colours[0], colours[1])
-    keep = agreement_keep(ours[0].layers["depth"][..., 0], colours[0])
-    same_surface = keep & (np.abs(colours[0] - theirs[0]["diffuse_color"]).max(axis=-1) < 1e-5)
-    assert same_surface.sum() > 0.95 * keep.sum()
+    depth = ours[0].layers["depth"][..., 0]
+    # The light passes are colour-free: an image's edges are no edges of theirs. Only
+    # where surfaces meet do the pixel filter and the centre sample see different light.
+    keep = agreement_keep(depth, surface_colours(arrays) if arrays.images else colours[0])
+    colour_keep = keep & agreement_keep(depth, colours[0])
+    same_surface = colour_keep & (np.abs(colours[0] - theirs[0]["diffuse_color"]).max(axis=-1) < 1e-5)
+    assert same_surface.sum() > 0.95 * colour_keep.sum() and colour_keep.sum() > 0.2 * keep.sum()
     for name in ("diffuse_direct", "diffuse_indirect"):
         d, variance = ztest.from_halves([o.layers[name] for o in ours], [t[name] for t in theirs])
         for c in range(3):
@@ -151,7 +165,8 @@ def test_diffuse_passes_agree_with_cycles(name, lights):
     """A Cornell box lit by an area and a point light; an open court under a sun and a
     uniform sky (the sky's light found by the bounces alone); the court under an
     Environment Texture sky with a small bright sun in it, turned by a Mapping node
-    (the map's light found by its importance samples and the bounces)."""
+    (the map's light found by its importance samples and the bounces), on a ground
+    coloured by a checker image through a UV map."""
     from gilayers_dev.gi_scenes import SCENES
     from gi_layers.blender.extract import extract
 

@@ -153,3 +153,112 @@ def test_triangles_are_blenders_loop_triangles(triangulate):
     evaluated.loop_triangles.foreach_get("loops", expected)
     assert (len(evaluated.loops) == 3 * len(evaluated.polygons)) == triangulate
     np.testing.assert_array_equal(arrays.meshes[0].triangles.ravel(), expected)
+
+
+# -- base colour images ------------------------------------------------------------------
+
+def _image(name, width, height, seed=0, float_buffer=False, colorspace="sRGB"):
+    pixels = np.random.default_rng(seed).uniform(0, 1, (height, width, 4)).astype(np.float32)
+    pixels[..., 3] = 1.0
+    image = bpy.data.images.new(name, width, height, float_buffer=float_buffer, alpha=False)
+    image.colorspace_settings.name = colorspace
+    image.pixels.foreach_set(pixels.reshape(-1))
+    image.pack()
+    return image, pixels[..., :3]
+
+
+def _textured_plane(image_args, shader="ShaderNodeBsdfPrincipled", vector=None, **inputs):
+    """A plane under a camera whose material's base colour is an Image Texture node of
+    ``_image(*image_args)``; ``vector(tree, texture)`` may link the texture's vector.
+    Returns the scene, the plane and the image's pixels."""
+    scene = scenes.empty_file()
+    image, pixels = _image(*image_args)
+    plane = scenes.primitive("plane", "Plane", size=2.0)
+    scenes.add_camera(scene, (0, 0, 5), (0, 0, 0))
+    material = bpy.data.materials.new("Textured")
+    material.use_nodes = True
+    tree = material.node_tree
+    tree.nodes.clear()
+    bsdf, out, texture = (tree.nodes.new(kind) for kind in (shader, "ShaderNodeOutputMaterial", "ShaderNodeTexImage"))
+    texture.image = image
+    for key, value in inputs.items():
+        setattr(texture, key, value) if hasattr(texture, key) else setattr(bsdf.inputs[key], "default_value", value)
+    tree.links.new(texture.outputs["Color"], bsdf.inputs["Base Color" if "Principled" in shader else "Color"])
+    tree.links.new(bsdf.outputs[0], out.inputs["Surface"])
+    if vector is not None:
+        vector(tree, texture)
+    plane.data.materials.append(material)
+    return scene, plane, pixels
+
+
+def _uvs_by_corner(plane, name):
+    mesh = plane.data
+    uvs = np.empty(len(mesh.loops) * 2, np.float32)
+    mesh.uv_layers[name].uv.foreach_get("vector", uvs)
+    return uvs.reshape(-1, 2)
+
+
+def test_a_base_colour_image_is_read_with_its_uvs_pixels_and_colour_space():
+    scene, plane, pixels = _textured_plane(("Noise", 5, 3), Metallic=0.25, interpolation="Closest", extension="EXTEND")
+    arrays = extract(scene)
+    # A Principled BSDF's specular layer is read approximately; its image is not.
+    assert not [r for r in arrays.notes.get("approximate_materials", {}) if "image" in r or "unlinked" in r]
+    (read,) = arrays.images
+    # Byte values as Blender stores them (still sRGB-encoded), row 0 at the bottom.
+    assert read.srgb and read.pixels.shape == (3, 5, 3) and (read.interpolation, read.extension) == ("Closest", "EXTEND")
+    np.testing.assert_allclose(read.pixels, np.round(pixels * 255) / 255, atol=1e-6)
+    assert arrays.instance_shading.image.tolist() == [0]
+    np.testing.assert_allclose(arrays.instance_shading.image_weight, [0.75])
+    mesh = arrays.meshes[0]
+    np.testing.assert_array_equal(mesh.corner_uvs, _uvs_by_corner(plane, plane.data.uv_layers[0].name))
+
+
+@pytest.mark.parametrize("float_buffer, colorspace", [(False, "Non-Color"), (True, "Linear Rec.709")])
+def test_linear_and_float_images_are_read_as_they_are(float_buffer, colorspace):
+    scene, _, pixels = _textured_plane(("Data", 4, 4, 0, float_buffer, colorspace), shader="ShaderNodeBsdfDiffuse")
+    arrays = extract(scene)
+    (read,) = arrays.images
+    assert not read.srgb and "approximate_materials" not in arrays.notes
+    np.testing.assert_allclose(read.pixels, pixels if float_buffer else np.round(pixels * 255) / 255, atol=1e-6)
+    assert arrays.instance_shading.image_weight.tolist() == [1.0]
+
+
+def test_a_uv_map_node_picks_its_uv_map():
+    def named(tree, texture):
+        node = tree.nodes.new("ShaderNodeUVMap")
+        node.uv_map = "Second"
+        tree.links.new(node.outputs["UV"], texture.inputs["Vector"])
+
+    scene, plane, _ = _textured_plane(("Noise", 4, 4), vector=named)
+    second = plane.data.uv_layers.new(name="Second")
+    uvs = np.random.default_rng(3).uniform(-2, 2, (len(plane.data.loops), 2)).astype(np.float32)
+    second.uv.foreach_set("vector", uvs.reshape(-1))
+    arrays = extract(scene)
+    np.testing.assert_array_equal(arrays.meshes[0].corner_uvs, uvs)
+    assert not [r for r in arrays.notes.get("approximate_materials", {}) if "image" in r or "unlinked" in r]
+
+
+def test_mapped_coordinates_and_other_interpolations_are_reported_as_approximate():
+    def mapped(tree, texture):
+        mapping = tree.nodes.new("ShaderNodeMapping")
+        tree.links.new(mapping.outputs["Vector"], texture.inputs["Vector"])
+
+    scene, _, _ = _textured_plane(("Noise", 4, 4), vector=mapped)
+    arrays = extract(scene)
+    assert arrays.images == [] and arrays.meshes[0].corner_uvs is None
+    reasons = arrays.notes["approximate_materials"]
+    assert any("not a UV map" in r for r in reasons) and reasons[next(r for r in reasons if "not a UV map" in r)] == [
+        "Plane"]
+    scene, _, _ = _textured_plane(("Noise", 4, 4), interpolation="Cubic", extension="MIRROR")
+    arrays = extract(scene)
+    assert len(arrays.images) == 1 and arrays.images[0].interpolation == "Linear"
+    assert {"image texture interpolation Cubic: read as Linear", "image texture extension MIRROR: read as REPEAT"} <= set(
+        arrays.notes["approximate_materials"])
+
+
+def test_a_scene_without_images_reads_no_uvs():
+    scene = scenes.empty_file()
+    scenes.primitive("plane", "Plane")
+    scenes.add_camera(scene, (0, 0, 5), (0, 0, 0))
+    arrays = extract(scene)
+    assert arrays.images == [] and arrays.meshes[0].corner_uvs is None

@@ -20,16 +20,19 @@ import numpy as np
 
 from ..core.camera import Camera, orthonormal_frame
 from ..core.errors import GILayersError, SceneError
-from ..core.scene import (AREA_SHAPES, LIGHT_TYPES, VISIBLE_CAMERA, VISIBLE_DIFFUSE, VISIBLE_GLOSSY, VISIBLE_SHADOW,
-                          VISIBLE_TRANSMISSION, InstanceShading, LightPaths, Lights, MeshArrays, SceneArrays, WorldMap,
-                          build_mesh)
+from ..core.scene import (AREA_SHAPES, IMAGE_EXTENSIONS, IMAGE_INTERPOLATIONS, LIGHT_TYPES, VISIBLE_CAMERA,
+                          VISIBLE_DIFFUSE, VISIBLE_GLOSSY, VISIBLE_SHADOW, VISIBLE_TRANSMISSION, BaseColorImage,
+                          InstanceShading, LightPaths, Lights, MeshArrays, SceneArrays, WorldMap, build_mesh,
+                          srgb_to_linear)
 
 GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
 NO_SURFACE_TYPES = {"CURVES", "POINTCLOUD", "VOLUME", "GREASEPENCIL", "GPENCIL"}
 
 
-def mesh_arrays(name: str, mesh) -> MeshArrays:
-    """Triangles of a bpy Mesh with Blender's own corner normals, without Python loops.
+def mesh_arrays(name: str, mesh, uv_map: str | None = None) -> MeshArrays:
+    """Triangles of a bpy Mesh with Blender's own corner normals, without Python loops;
+    with each corner's UV in ``uv_map`` when given ("": the UV map Cycles reads by
+    default, the active render one).
 
     A mesh made only of triangles (three corners per face, as scans and game meshes
     are) is its own triangulation: its faces' corners are stored consecutively, so
@@ -54,7 +57,21 @@ def mesh_arrays(name: str, mesh) -> MeshArrays:
         mesh.loops.foreach_get("vertex_index", corner_vertices)
     if n_corner:
         mesh.corner_normals.foreach_get("vector", corner_normals)
-    return build_mesh(name, positions, corner_vertices, corner_normals, triangles)
+    uvs = None if uv_map is None else corner_uvs(mesh, uv_map)
+    return build_mesh(name, positions, corner_vertices, corner_normals, triangles, uvs)
+
+
+def corner_uvs(mesh, uv_map: str) -> np.ndarray:
+    """(C * 2,) float32: each corner's UV in the mesh's UV map ``uv_map`` ("": the
+    active render one), a plain copy of its corner attribute; zeros where the mesh has
+    no such map (Cycles reads a missing attribute as 0)."""
+    layers = mesh.uv_layers
+    layer = layers.get(uv_map) if uv_map else next((uv for uv in layers if uv.active_render), None)
+    uvs = np.zeros(len(mesh.loops) * 2, np.float32)
+    attribute = mesh.attributes.get(layer.name) if layer is not None else None
+    if attribute is not None and uvs.size:
+        attribute.data.foreach_get("vector", uvs)
+    return uvs
 
 
 def camera_from_scene(scene, camera_object) -> Camera:
@@ -137,7 +154,7 @@ def arrays_from_depsgraph(depsgraph, view_layer_name: str, camera: Camera | None
         key = (ob.type, ob.data.as_pointer() if ob.data is not None else ob.original.as_pointer())
         index = index_of.get(key)
         if index is None:
-            mesh = _read_geometry(ob)
+            mesh = _read_geometry(ob, image_uv_map(_first_material(ob)))
             index = len(meshes) if mesh.triangle_count else -1  # -1: nothing to draw
             if mesh.triangle_count:
                 meshes.append(mesh)
@@ -170,14 +187,14 @@ def arrays_from_depsgraph(depsgraph, view_layer_name: str, camera: Camera | None
     )
 
 
-def _read_geometry(ob) -> MeshArrays:
+def _read_geometry(ob, uv_map: str | None = None) -> MeshArrays:
     if ob.type == "MESH":
-        return mesh_arrays(ob.name, ob.data)
+        return mesh_arrays(ob.name, ob.data, uv_map)
     mesh = ob.to_mesh()
     try:
         if mesh is None:
             return build_mesh(ob.name, np.zeros((0, 3)), np.zeros(0, int), np.zeros((0, 3)), np.zeros((0, 3), int))
-        return mesh_arrays(ob.name, mesh)
+        return mesh_arrays(ob.name, mesh, uv_map)
     finally:
         ob.to_mesh_clear()
 
@@ -356,7 +373,7 @@ def add_lights_and_shading(depsgraph, arrays: SceneArrays) -> None:
     """Fill ``arrays.lights``, ``instance_shading`` and ``world_color`` from ``depsgraph``."""
     arrays.lights = lights_from_depsgraph(depsgraph, arrays.camera.world_to_camera())
     approximate: dict[str, list[str]] = {}
-    arrays.instance_shading = shading_of_instances(depsgraph, arrays.instance_names, approximate)
+    arrays.instance_shading = shading_of_instances(depsgraph, arrays.instance_names, approximate, arrays.images)
     arrays.world_color = world_color(depsgraph.scene.world, approximate)
     arrays.world_map = world_map(depsgraph.scene.world, approximate)
     if approximate:
@@ -432,21 +449,30 @@ def noted(approximate: dict | None, reason: str, who: str) -> None:
         approximate.setdefault(reason, []).append(who)
 
 
-def shading_of_instances(depsgraph, instance_names: list[str], approximate: dict | None = None) -> InstanceShading:
-    """Albedo, emission and glass IOR of each instance's object, from its first material.
+def _first_material(ob):
+    slots = [slot.material for slot in ob.material_slots if slot.material is not None]
+    return slots[0] if slots else None
+
+
+def shading_of_instances(depsgraph, instance_names: list[str], approximate: dict | None = None,
+                         images: list[BaseColorImage] | None = None) -> InstanceShading:
+    """Albedo, emission and glass IOR of each instance's object, from its first material,
+    and the base colour image it reads (appended to ``images``, each image once).
     ``approximate`` (if given) gets, per reason a material is read approximately, the
     objects it affects (``material_approximations``)."""
     by_name: dict[str, tuple] = {}
+    image_index: dict[tuple, int] = {}  # (image, interpolation, extension) -> index into images
     for name in dict.fromkeys(instance_names):
         ob = bpy.data.objects.get(name)
         material = None
         if ob is not None:
             ob = ob.evaluated_get(depsgraph)
-            slots = [slot.material for slot in ob.material_slots if slot.material is not None]
-            material = slots[0] if slots else None
+            material = _first_material(ob)
             if approximate is not None and len({slot.material for slot in ob.material_slots}) > 1:
                 noted(approximate, "several materials: the first is read", name)
-        by_name[name] = material_shading(material)
+        note = lambda reason, who=name: noted(approximate, reason, who)  # noqa: E731
+        image, weight = base_color_image(material, images, image_index, note) if images is not None else (-1, 1.0)
+        by_name[name] = (*material_shading(material), image, weight)
         for reason in material_approximations(material) if approximate is not None else ():
             noted(approximate, reason, name)
     table = [by_name[name] for name in instance_names]
@@ -454,7 +480,121 @@ def shading_of_instances(depsgraph, instance_names: list[str], approximate: dict
         albedo=np.array([t[0] for t in table], np.float32).reshape(-1, 3),
         emission=np.array([t[1] for t in table], np.float32).reshape(-1, 3),
         glass_ior=np.array([t[2] for t in table], np.float32).reshape(-1),
+        image=np.array([t[3] for t in table], np.int32),
+        image_weight=np.array([t[4] for t in table], np.float32),
     )
+
+
+BASE_COLOUR_SOCKETS = {"BSDF_PRINCIPLED": "Base Color", "BSDF_DIFFUSE": "Color"}
+
+
+def _surface_shader(material):
+    """The node a material's active output takes its surface from (None: none)."""
+    if material is None:
+        return None
+    tree = material.node_tree if _uses_nodes(material) else None
+    socket = _output_socket(tree, "OUTPUT_MATERIAL") if tree is not None else None
+    return socket.links[0].from_node if socket is not None and socket.is_linked else None
+
+
+def image_link(shader) -> tuple:
+    """(Image Texture node, UV map name or "" for the default one, why it is read
+    approximately or None) of what drives ``shader``'s base colour, when that is an
+    Image Texture node's Color; (None, None, None) otherwise. Read exactly: a flat
+    projection of an image, on the default UV map, a Texture Coordinate node's UV or a
+    UV Map node's map (not from an instancer)."""
+    name = BASE_COLOUR_SOCKETS.get(shader.type) if shader is not None else None
+    colour = shader.inputs.get(name) if name else None
+    if colour is None or not colour.is_linked:
+        return None, None, None
+    link = colour.links[0]
+    node = link.from_node
+    if node.type != "TEX_IMAGE" or link.from_socket.name != "Color" or link.is_muted or node.mute:
+        return None, None, None
+    if node.projection != "FLAT":
+        return node, None, f"image texture with {node.projection.lower()} projection: read as the unlinked colour"
+    vector = node.inputs.get("Vector")
+    if vector is None or not vector.is_linked:
+        return node, "", None
+    source, socket = vector.links[0].from_node, vector.links[0].from_socket
+    if source.type == "UVMAP" and not source.from_instancer:
+        return node, source.uv_map, None
+    if source.type == "TEX_COORD" and socket.name == "UV" and not source.from_instancer:
+        return node, "", None
+    return node, None, (f"image texture coordinates from {source.bl_label or source.type} (not a UV map): "
+                        "read as the unlinked colour")
+
+
+def image_uv_map(material) -> str | None:
+    """The UV map whose corners a material's base colour image is read at (None: it
+    reads none exactly)."""
+    shader = _surface_shader(material)
+    node, uv_map, reason = image_link(shader)
+    return uv_map if node is not None and reason is None and node.image is not None else None
+
+
+def base_color_image(material, images: list, index: dict, note) -> tuple[int, float]:
+    """(index into ``images``, weight) of the image a material's base colour reads,
+    appending it to ``images`` the first time (-1, 1: none); ``note(reason)`` lists what
+    is read approximately."""
+    shader = _surface_shader(material)
+    node, uv_map, reason = image_link(shader)
+    if node is None or reason is not None or node.image is None:
+        return -1, 1.0
+    key = (node.image.as_pointer(), node.interpolation, node.extension)
+    if key not in index:
+        image = _base_color_image(node, note)
+        if image is None:
+            return -1, 1.0
+        index[key] = len(images)
+        images.append(image)
+    elif node.interpolation not in IMAGE_INTERPOLATIONS or node.extension not in IMAGE_EXTENSIONS:
+        _base_color_image(node, note, pixels=False)  # the same notes for this object
+    weight = 1.0
+    if shader.type == "BSDF_PRINCIPLED":  # as _shader_shading weighs the Principled BSDF's base colour
+        transmission = _value(shader, "Transmission Weight", "Transmission")
+        weight = (1.0 - _value(shader, "Metallic")) * (1.0 - transmission)
+    return index[key], weight
+
+
+def _base_color_image(node, note, pixels: bool = True) -> BaseColorImage | None:
+    """An Image Texture node's image as a ``BaseColorImage`` (None: no pixels), what it
+    reads approximately to ``note``."""
+    interpolation, extension = node.interpolation, node.extension
+    if interpolation not in IMAGE_INTERPOLATIONS:
+        note(f"image texture interpolation {interpolation}: read as Linear")
+        interpolation = "Linear"
+    if extension not in IMAGE_EXTENSIONS:
+        note(f"image texture extension {extension}: read as REPEAT")
+        extension = "REPEAT"
+    if not pixels:
+        return None
+    read = _image_rgb(node.image, note, "base colour")
+    if read is None:
+        note("image texture without pixels: read as the unlinked colour")
+        return None
+    rgb, srgb = read
+    return BaseColorImage(rgb, srgb, interpolation, extension, node.image.name)
+
+
+def _image_rgb(image, note, what: str) -> tuple[np.ndarray, bool] | None:
+    """(H, W, 3) float32 pixels of an image, row 0 at the bottom, and whether they are
+    sRGB-encoded (None: it has no pixels). Blender keeps float images in scene-linear
+    colour; byte images keep their encoding: sRGB is told, linear and Non-Color are as
+    they are, any other space is read as linear (noted)."""
+    if image is None or not image.has_data and not _load(image):
+        return None
+    w, h = image.size
+    pixels = np.empty(w * h * 4, np.float32)
+    image.pixels.foreach_get(pixels)
+    rgba = pixels.reshape(h, w, 4)
+    space = image.colorspace_settings.name
+    srgb = not image.is_float and space == "sRGB"
+    if not image.is_float and space != "sRGB" and space not in LINEAR_SPACES:
+        note(f"{what} image colour space {space!r}: read as linear Rec. 709")
+    if what == "base colour" and rgba[..., 3].min(initial=1.0) < 1.0:
+        note("base colour image with alpha below 1: its colour is read without the alpha")
+    return np.ascontiguousarray(rgba[..., :3]), srgb
 
 
 def _uses_nodes(id_block) -> bool:
@@ -497,13 +637,21 @@ def material_approximations(material) -> list[str]:
     socket = _output_socket(tree, "OUTPUT_MATERIAL") if tree is not None else None
     if socket is None or not socket.is_linked:
         return []
-    reasons, stack, seen = [], [socket.links[0].from_node], set()
+    surface = socket.links[0].from_node
+    reasons, stack, seen = [], [surface], set()
     while stack:
         node = stack.pop()
         if node.name in seen:
             continue
         seen.add(node.name)
-        if any(s.is_linked for s in node.inputs if s.name in COLOUR_INPUTS):
+        exact = None  # the surface shader's base colour, when an image read exactly drives it
+        if node.name == surface.name:
+            image, uv_map, reason = image_link(node)
+            if reason is not None:
+                reasons.append(reason)
+            elif image is not None and image.image is not None:
+                exact = BASE_COLOUR_SOCKETS[node.type]
+        if any(s.is_linked for s in node.inputs if s.name in COLOUR_INPUTS and s.name != exact):
             reasons.append("colour, emission or weights from a texture or node: read as the unlinked value")
         glass = node.type == "BSDF_GLASS" or (
             node.type == "BSDF_PRINCIPLED" and _value(node, "Transmission Weight", "Transmission") >= GLASS_TRANSMISSION)
@@ -612,25 +760,16 @@ def world_map(world, approximate: dict | None = None):
         return None
     node = colour.links[0].from_node
     note = lambda reason: noted(approximate, reason, WORLD)  # noqa: E731
-    if node.image is None or not node.image.has_data and not _load(node.image):
+    read = _image_rgb(node.image, note, "environment")
+    if read is None:
         note("environment texture without an image: read as black")
         return WorldMap(np.zeros((1, 1, 3), np.float32), name="")
     if node.projection != "EQUIRECTANGULAR":
         note(f"environment texture projection {node.projection}: read as equirectangular")
-    image = node.image
-    w, h = image.size
-    pixels = np.empty(w * h * 4, np.float32)
-    image.pixels.foreach_get(pixels)
-    rgb = pixels.reshape(h, w, 4)[..., :3]
-    # Blender keeps float images in scene-linear colour; byte images keep their
-    # encoding, which for sRGB is undone here (IEC 61966-2-1).
-    space = image.colorspace_settings.name
-    if not image.is_float and space == "sRGB":
-        rgb = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4).astype(np.float32)
-    elif not image.is_float and space not in LINEAR_SPACES:
-        note(f"environment image colour space {space!r}: read as linear Rec. 709")
+    rgb, srgb = read
+    rgb = srgb_to_linear(rgb) if srgb else rgb  # importance sampling wants linear pixels
     strength = float(_value(background, "Strength", default=1.0))
-    return WorldMap(np.maximum(rgb * strength, 0.0), _map_rotation(node, note), name=image.name)
+    return WorldMap(np.maximum(rgb * strength, 0.0), _map_rotation(node, note), name=node.image.name)
 
 
 def _load(image) -> bool:

@@ -10,7 +10,8 @@ own copy (``shader_source`` refuses a file that defines one of these names itsel
 
 from __future__ import annotations
 
-from .scene import LIGHT_TYPES, VISIBLE_CAMERA, VISIBLE_DIFFUSE, VISIBLE_GLOSSY, VISIBLE_SHADOW, VISIBLE_TRANSMISSION
+from .scene import (IMAGE_EXTENSIONS, IMAGE_INTERPOLATIONS, LIGHT_TYPES, VISIBLE_CAMERA, VISIBLE_DIFFUSE, VISIBLE_GLOSSY,
+                    VISIBLE_SHADOW, VISIBLE_TRANSMISSION)
 
 # Row-packed data textures (gl.row_texture): 2^bits items to a row, so arrays of millions
 # of items fit the texture size limit. The grid's references and leaf cells are one texel
@@ -39,8 +40,10 @@ INSTANCE_ROW_BITS = 9
 MESH_TEXELS = 2
 MESH_CELL_TEXELS = 3
 MESH_ROW_BITS = 10
-# What mirror rays shade a hit with: 2 texels per scene instance (passes/reflections.py).
+# What rays shade a hit with: SHADING_TEXELS per scene instance (raytrace/shading.py),
+# SHADING_ROW_BITS to a row; the base colour images sit in the rows after theirs.
 SHADING_ROW_BITS = 10
+SHADING_TEXELS = 4
 # Emitting triangles (raytrace/emitters.py), three texels each.
 EMITTER_ROW_BITS = 10
 
@@ -77,6 +80,9 @@ SHADER_DEFINES: dict[str, str] = {
     "MESH_CELL_TEXELS": str(MESH_CELL_TEXELS),
     "MESH_ROW_BITS": str(MESH_ROW_BITS),
     "SHADING_ROW_BITS": str(SHADING_ROW_BITS),
+    "SHADING_TEXELS": str(SHADING_TEXELS),
+    **{f"IMAGE_{name.upper()}": str(index) for index, name in enumerate(IMAGE_INTERPOLATIONS)},
+    **{f"IMAGE_{name}": str(index) for index, name in enumerate(IMAGE_EXTENSIONS)},
     "EMITTER_ROW_BITS": str(EMITTER_ROW_BITS),
     **{f"RAY_{name}": str(value) for name, value in
        (("ACTIVE", RAY_ACTIVE), ("WAIT", RAY_WAIT), ("DEAD", RAY_DEAD), ("INACTIVE", RAY_INACTIVE),

@@ -34,6 +34,9 @@ class MeshArrays:
     corner_normals: np.ndarray  # (C, 3) float32, not necessarily unit length
     triangles: np.ndarray  # (T, 3) uint32 into the corner arrays
     zero_area_triangles: int = 0
+    # (C, 2) float32: each corner's UV in the map its material's image texture reads
+    # (``BaseColorImage``); None: no material of the mesh reads one.
+    corner_uvs: np.ndarray | None = None
 
     @property
     def triangle_count(self) -> int:
@@ -43,7 +46,11 @@ class MeshArrays:
     def arrays(self) -> tuple[np.ndarray, ...]:
         """The arrays that define the mesh's geometry: what a cache of anything made from
         them keeps, to tell a later, equal mesh (``same_arrays``) from a changed one."""
-        return (self.vertex_positions, self.corner_vertices, self.corner_normals, self.triangles)
+        uvs = NO_UVS if self.corner_uvs is None else self.corner_uvs
+        return (self.vertex_positions, self.corner_vertices, self.corner_normals, self.triangles, uvs)
+
+
+NO_UVS = np.zeros((0, 2), np.float32)  # what ``MeshArrays.arrays`` holds for a mesh without UVs
 
 
 def same_arrays(kept: tuple[np.ndarray, ...], mesh: MeshArrays) -> bool:
@@ -81,6 +88,7 @@ def build_mesh(
     corner_vertices: np.ndarray,
     corner_normals: np.ndarray,
     triangle_corners: np.ndarray,
+    corner_uvs: np.ndarray | None = None,
 ) -> MeshArrays:
     """Assemble a ``MeshArrays`` from Blender-style flat arrays, checking them.
 
@@ -110,7 +118,14 @@ def build_mesh(
     if not np.isfinite(normals).all():  # the whole-array test is cheap; rows only if needed
         finite = np.isfinite(normals).all(axis=1)
         normals = np.where(finite[:, None], normals, np.float32(0))
-    return MeshArrays(name, positions, corner_vertices, normals, np.ascontiguousarray(triangles), dropped)
+    uvs = None
+    if corner_uvs is not None:
+        uvs = np.asarray(corner_uvs, dtype=np.float32).reshape(-1, 2)
+        if uvs.shape[0] != corner_vertices.shape[0]:
+            raise SceneError(f"mesh {name!r}: {uvs.shape[0]} corner UVs for {corner_vertices.shape[0]} corners")
+        if not np.isfinite(uvs).all():  # a non-finite UV reads as (0, 0)
+            uvs = np.where(np.isfinite(uvs), uvs, np.float32(0))
+    return MeshArrays(name, positions, corner_vertices, normals, np.ascontiguousarray(triangles), dropped, uvs)
 
 
 LIGHT_TYPES = ("POINT", "SUN", "SPOT", "AREA")  # Lights.kind indexes these
@@ -220,21 +235,76 @@ class InstanceShading:
     Color, else the material's viewport colour), ``emission`` the emitted radiance
     (colour x strength), ``glass_ior`` the index of refraction of a glass-like surface
     (Glass BSDF, Principled transmission >= 0.5) and 0 for an opaque one.
+    ``image``: the ``SceneArrays.images`` entry whose colour at the hit's UV, times
+    ``image_weight`` (a Principled BSDF's (1 - metallic) x (1 - transmission), 1 for a
+    Diffuse BSDF), replaces ``albedo`` (-1: none; ``albedo`` then is the node's unlinked
+    colour, what layers that do not read images take).
     """
 
     albedo: np.ndarray  # (I, 3)
     emission: np.ndarray  # (I, 3)
     glass_ior: np.ndarray  # (I,)
+    image: np.ndarray | None = None  # (I,) int32 into SceneArrays.images, -1: none; None: none anywhere
+    image_weight: np.ndarray | None = None  # (I,) float32; None: 1
 
     def __post_init__(self):
         self.albedo = np.asarray(self.albedo, np.float32).reshape(-1, 3)
         self.emission = np.asarray(self.emission, np.float32).reshape(-1, 3)
         self.glass_ior = np.asarray(self.glass_ior, np.float32).reshape(-1)
-        if not (self.albedo.shape[0] == self.emission.shape[0] == self.glass_ior.shape[0]):
+        count = self.albedo.shape[0]
+        self.image = np.full(count, -1, np.int32) if self.image is None else np.asarray(self.image, np.int32).reshape(-1)
+        self.image_weight = (np.ones(count, np.float32) if self.image_weight is None
+                             else np.asarray(self.image_weight, np.float32).reshape(-1))
+        if not (count == self.emission.shape[0] == self.glass_ior.shape[0] == self.image.shape[0]
+                == self.image_weight.shape[0]):
             raise SceneError("instance shading arrays differ in length")
-        for name in ("albedo", "emission", "glass_ior"):
+        for name in ("albedo", "emission", "glass_ior", "image_weight"):
             if not np.isfinite(getattr(self, name)).all():
                 raise SceneError(f"an instance has a NaN or infinite {name}")
+
+
+def srgb_to_linear(encoded: np.ndarray) -> np.ndarray:
+    """sRGB-encoded values in linear colour (IEC 61966-2-1's decoding, as Cycles'
+    color_srgb_to_linear), float32."""
+    x = np.asarray(encoded, np.float32)
+    return np.where(x <= 0.04045, x / np.float32(12.92), ((x + np.float32(0.055)) / np.float32(1.055)) ** np.float32(2.4)
+                    ).astype(np.float32)
+
+
+IMAGE_INTERPOLATIONS = ("Linear", "Closest")  # BaseColorImage.interpolation: Blender's names, in the shaders' order
+IMAGE_EXTENSIONS = ("REPEAT", "EXTEND", "CLIP")  # BaseColorImage.extension: Blender's names, in the shaders' order
+
+
+@dataclass
+class BaseColorImage:
+    """An Image Texture node's image as Cycles samples it for a base colour at a UV.
+
+    ``pixels``: (H, W, 3) float32, row 0 at v = 0 (the bottom, as Blender stores
+    images), in scene-linear colour, or sRGB-encoded where ``srgb`` (an 8-bit sRGB
+    image: Cycles keeps those encoded, filters the encoded values and decodes the
+    result, IEC 61966-2-1). ``interpolation`` and ``extension`` are the node's
+    (``IMAGE_INTERPOLATIONS``, ``IMAGE_EXTENSIONS``).
+    """
+
+    pixels: np.ndarray
+    srgb: bool = False
+    interpolation: str = "Linear"
+    extension: str = "REPEAT"
+    name: str = ""
+
+    def __post_init__(self):
+        pixels = np.asarray(self.pixels, np.float32)
+        self.pixels = np.ascontiguousarray(pixels.reshape(pixels.shape[0], pixels.shape[1], 3))
+        if min(self.pixels.shape[:2]) < 1:
+            raise SceneError(f"image {self.name!r} is empty")
+        if not np.isfinite(self.pixels).all():
+            raise SceneError(f"image {self.name!r} has NaN or infinite pixels")
+        if self.interpolation not in IMAGE_INTERPOLATIONS:
+            raise SceneError(f"image {self.name!r}: interpolation {self.interpolation!r} is not one of "
+                             f"{', '.join(IMAGE_INTERPOLATIONS)}")
+        if self.extension not in IMAGE_EXTENSIONS:
+            raise SceneError(f"image {self.name!r}: extension {self.extension!r} is not one of "
+                             f"{', '.join(IMAGE_EXTENSIONS)}")
 
 
 @dataclass
@@ -338,6 +408,8 @@ class SceneArrays:
     world_color: tuple = (0.0, 0.0, 0.0)
     # An Environment Texture world replaces the uniform colour where it is given.
     world_map: WorldMap | None = None
+    # Base colour images (InstanceShading.image indexes them), read at the meshes' corner_uvs.
+    images: list[BaseColorImage] = field(default_factory=list)
     light_paths: LightPaths = field(default_factory=LightPaths)
     # The Blender the scene came from (None: the newest): layers with a Cycles pass's
     # meaning take that version's pass names (LayerSpec.exr_pass_in).
@@ -364,6 +436,8 @@ class SceneArrays:
                 raise SceneError("instance_terminator_offset and instance_mesh differ in length")
         if self.instance_shading is not None and self.instance_shading.albedo.shape[0] != self.instance_mesh.shape[0]:
             raise SceneError("instance_shading and instance_mesh differ in length")
+        if self.instance_shading is not None and self.instance_shading.image.max(initial=-1) >= len(self.images):
+            raise SceneError("an instance refers to an image that does not exist")
         self.world_color = tuple(float(c) for c in np.asarray(self.world_color, np.float64).reshape(3))
         if not np.isfinite(self.world_color).all():
             raise SceneError("the world colour is NaN or infinite")

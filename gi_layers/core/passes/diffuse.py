@@ -16,26 +16,27 @@ scene's (``SceneArrays.light_paths``), so defaults compare with defaults.
 Read approximately, and listed by object in the report (``scene.approximate_materials``,
 from extraction): paths end at glass-like surfaces, the specular layer of a Principled
 BSDF is not carried by the bounces (only its diffuse colour is), inputs driven by
-textures or other nodes read as their unlinked values.
+textures or other nodes read as their unlinked values, except a base colour straight
+from an Image Texture on a UV map, which is sampled at every hit
+(``raytrace/shading.py``, ``raytrace/shading.glsl``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .. import denoise, gl
+from .. import denoise
 from ..gl_objects import GLObjects
 from ..graph import Frame, LayerSpec, Pass
-from ..gpu_layout import SHADING_ROW_BITS
 from ..params import Param
 from ..raytrace import lights as light_gpu
 from ..raytrace.emitters import emitter_texture, scene_emitters
 from ..raytrace.progressive import accumulate
+from ..raytrace.shading import images_note, instance_shading, shading_texture
 from ..raytrace.world import sampled_size, world_emits, world_textures
 from ..readback import place_in_output
 from .ao_common import camera_uniforms
 from .raytrace import RAY_REACH, RAY_SEED, RaySettings, denoised
-from .reflections import instance_shading
 
 RGB = ("R", "G", "B")
 DIFFUSE_SPECS = (
@@ -97,7 +98,7 @@ class DiffusePass(Pass):
         with GLObjects() as scratch:
             shading_rows = instance_shading(scene)
             shading_rows[:emitters.area_density.size, 1, 3] = emitters.area_density  # emitters.glsl's p_A
-            shading = scratch.own(gl.row_texture(shading_rows, SHADING_ROW_BITS, "f4"))
+            shading = scratch.own(shading_texture(scene, shading_rows))
             lights, light_uniforms = light_gpu.light_texture(used)
             scratch.own(lights)
             emitter_rows, emitter_uniforms = emitter_texture(emitters)
@@ -137,6 +138,7 @@ class DiffusePass(Pass):
                if used.count < scene.lights.count else {}),
             "emitters": {"objects": emitters.objects, "triangles": emitters.count},
             "world": world_note(scene, world_lit),
+            **({"base_color_images": images_note(scene)} if scene.images else {}),
             **({} if lit else {"skipped": "nothing emits light (no lights, a black world, no emitters): "
                                "direct and indirect are 0, no paths traced"}),
         }

@@ -33,16 +33,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import denoise, gl
+from .. import denoise
 from ..gl_objects import GLObjects
 from ..graph import Frame, LayerSpec, Pass
 from ..params import Param
 from ..raytrace import lights as light_gpu
-from ..gpu_layout import SHADING_ROW_BITS
 from ..raytrace.progressive import accumulate
+from ..raytrace.shading import shading_texture
 from ..raytrace.world import world_textures
 from ..readback import place_in_output
-from ..scene import DEFAULT_ALBEDO
 from .ao_common import camera_uniforms
 from .raytrace import RAY_REACH, RAY_SEED, RaySettings, denoised
 
@@ -51,23 +50,6 @@ REFLECTION_SPEC = LayerSpec(
     "ray-traced colour a perfect mirror shows at each pixel (world colour where it escapes, "
     "emission + lit diffuse colour where it hits, refraction through glass-like materials); 0 for background",
 )
-
-
-def instance_shading(scene) -> np.ndarray:
-    """(I, 2, 4) float32: per scene instance (albedo, IOR) and (emission, 0; the diffuse
-    pass puts the emitter density p_A in that 0, raytrace/emitters.glsl), what the
-    shader looks a hit's shading up by (a flattened triangle and an instanced mesh's
-    instance both name their scene instance)."""
-    data = np.zeros((max(1, scene.instance_mesh.size), 2, 4), np.float32)
-    shading = scene.instance_shading
-    if shading is None:
-        data[:, 0, :3] = DEFAULT_ALBEDO
-    else:
-        count = scene.instance_mesh.size
-        data[:count, 0, :3] = shading.albedo
-        data[:count, 0, 3] = shading.glass_ior
-        data[:count, 1, :3] = shading.emission
-    return data
 
 
 @dataclass(frozen=True)
@@ -104,8 +86,7 @@ class ReflectionRTPass(Pass):
         grid = frame.resources["grid"]
         size = frame.resources["gbuffer"].size
         with GLObjects() as scratch:
-            # Two texels per scene instance, SHADING_ROW_BITS to a row.
-            shading = scratch.own(gl.row_texture(instance_shading(scene), SHADING_ROW_BITS, "f4"))
+            shading = scratch.own(shading_texture(scene))
             lights, light_uniforms = light_gpu.light_texture(scene.lights)
             scratch.own(lights)
             world, world_uniforms = world_textures(scene, scratch)

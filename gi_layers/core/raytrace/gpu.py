@@ -198,10 +198,16 @@ class _Packed:
         return np.concatenate(parts)
 
     def normal_texels(self) -> np.ndarray:
+        """(T, 3, 4) float32 corner normals; (T, 4, 4) where any mesh has UVs: each
+        corner's u in its normal's w and a fourth texel of the three v (``hit.glsl``)."""
+        with_uvs = any(tris.uvs is not None for tris in self.triangles)
         parts = []
         for tris in self.triangles:
-            data = np.zeros((tris.count, 3, 4), np.float32)
-            data[:, :, :3] = tris.normals
+            data = np.zeros((tris.count, 4 if with_uvs else 3, 4), np.float32)
+            data[:, :3, :3] = tris.normals
+            if tris.uvs is not None:
+                data[:, :3, 3] = tris.uvs[..., 0]
+                data[:, 3, :3] = tris.uvs[..., 1]
             parts.append(data)
         return np.concatenate(parts)
 

@@ -30,7 +30,8 @@ import numpy as np
 from ..gpu_layout import INSTANCE_TEXELS
 from ..scene import VISIBLE_ALL, SceneArrays, same_arrays
 from . import grid as grid_build
-from .triangles import DEFAULT_TERMINATOR_OFFSET, Triangles, determinants, flatten, instance_boxes, placed_instances
+from .triangles import (DEFAULT_TERMINATOR_OFFSET, Triangles, corner_uvs, determinants, flatten, instance_boxes,
+                        placed_instances)
 
 INSTANCING_CHOICES = ("auto", "on", "off")
 # Below this many triangles over all of a mesh's copies, flattening costs less than
@@ -92,8 +93,9 @@ def object_space_triangles(mesh) -> Triangles:
     vertices = np.take(mesh.vertex_positions, np.take(mesh.corner_vertices, corners), axis=0).reshape(-1, 3, 3)
     normals = np.take(mesh.corner_normals, corners, axis=0).reshape(-1, 3, 3)
     count = mesh.triangle_count
+    uvs = None if mesh.corner_uvs is None else corner_uvs(mesh)
     return Triangles(vertices.astype(np.float32), normals.astype(np.float32), np.zeros(count, np.float32),
-                     np.zeros(count, np.int32), None)
+                     np.zeros(count, np.int32), None, uvs)
 
 
 class MeshGridCache:

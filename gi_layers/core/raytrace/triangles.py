@@ -31,6 +31,7 @@ class Triangles:
     terminator_offset: np.ndarray  # (T,) float32: the object's terminator geometry offset cutoff
     instance: np.ndarray | None = None  # (T,) int32: the instance each came from (for shading hits)
     visibility: np.ndarray | None = None  # (T,) uint32 VISIBLE_* bits of its instance; None: all rays
+    uvs: np.ndarray | None = None  # (T, 3, 2) float32 corner UVs (0 for a mesh without); None: no mesh has any
 
     @property
     def count(self) -> int:
@@ -60,7 +61,8 @@ def flatten(scene: SceneArrays, box: tuple[np.ndarray, np.ndarray] | None = None
     transformed bounding box misses ``box`` are dropped before any triangle is touched.
     """
     offsets = scene.instance_terminator_offset
-    vertex_chunks, normal_chunks, offset_chunks, instance_chunks = [], [], [], []
+    vertex_chunks, normal_chunks, offset_chunks, instance_chunks, uv_chunks = [], [], [], [], []
+    with_uvs = any(mesh.corner_uvs is not None for mesh in scene.meshes)
     matrices = scene.instance_to_camera
     dets = determinants(scene)
     for mesh_index, mesh in enumerate(scene.meshes):
@@ -74,6 +76,7 @@ def flatten(scene: SceneArrays, box: tuple[np.ndarray, np.ndarray] | None = None
         vertex_of_corner = np.take(mesh.corner_vertices, corners)
         tri_positions = np.take(mesh.vertex_positions, vertex_of_corner, axis=0).astype(np.float64).reshape(-1, 3, 3)
         tri_normals = np.take(mesh.corner_normals, corners, axis=0).astype(np.float64).reshape(-1, 3, 3)
+        tri_uvs = corner_uvs(mesh) if with_uvs else None
         per_chunk = max(1, FLATTEN_CHUNK // mesh.triangle_count)
         for start in range(0, chosen.size, per_chunk):
             instances = chosen[start:start + per_chunk]
@@ -85,21 +88,28 @@ def flatten(scene: SceneArrays, box: tuple[np.ndarray, np.ndarray] | None = None
             length = np.sqrt(np.einsum("...i,...i->...", normals, normals))[..., None]
             normals = np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
             mirrored = dets[instances] < 0  # keep front winding: swap two corners
+            uvs = None if tri_uvs is None else np.repeat(tri_uvs[None], instances.size, axis=0)
             if mirrored.any():
                 vertices[mirrored] = vertices[mirrored][:, :, [0, 2, 1]]
                 normals[mirrored] = normals[mirrored][:, :, [0, 2, 1]]
+                if uvs is not None:
+                    uvs[mirrored] = uvs[mirrored][:, :, [0, 2, 1]]
             owner = np.repeat(instances.astype(np.int32), mesh.triangle_count)
             vertices = vertices.reshape(-1, 3, 3)
             normals = normals.reshape(-1, 3, 3)
+            uvs = None if uvs is None else uvs.reshape(-1, 3, 2)
             if box is not None:
                 lo, hi = box
                 v0, v1, v2 = vertices[:, 0], vertices[:, 1], vertices[:, 2]
                 keep = ((np.maximum(np.maximum(v0, v1), v2) >= lo).all(axis=1)
                         & (np.minimum(np.minimum(v0, v1), v2) <= hi).all(axis=1))
                 vertices, normals, owner = vertices[keep], normals[keep], owner[keep]
+                uvs = None if uvs is None else uvs[keep]
             vertex_chunks.append(vertices.astype(np.float32))
             normal_chunks.append(normals.astype(np.float32))
             instance_chunks.append(owner)
+            if uvs is not None:
+                uv_chunks.append(uvs)
             offset_chunks.append(np.full(owner.shape[0], DEFAULT_TERMINATOR_OFFSET, np.float32) if offsets is None
                                  else offsets[owner].astype(np.float32))
     if not vertex_chunks:
@@ -108,7 +118,14 @@ def flatten(scene: SceneArrays, box: tuple[np.ndarray, np.ndarray] | None = None
     instance = np.concatenate(instance_chunks)
     visibility = None if scene.instance_visibility is None else scene.instance_visibility[instance]
     return Triangles(np.concatenate(vertex_chunks), np.concatenate(normal_chunks), np.concatenate(offset_chunks),
-                     instance, visibility)
+                     instance, visibility, np.concatenate(uv_chunks) if uv_chunks else None)
+
+
+def corner_uvs(mesh) -> np.ndarray:
+    """(T, 3, 2) float32: a mesh's triangles' corner UVs (zeros for a mesh without)."""
+    if mesh.corner_uvs is None:
+        return np.zeros((mesh.triangle_count, 3, 2), np.float32)
+    return np.take(mesh.corner_uvs, mesh.triangles.reshape(-1), axis=0).reshape(-1, 3, 2)
 
 
 def determinants(scene: SceneArrays) -> np.ndarray:

@@ -32,16 +32,19 @@ def reduction(world_map: WorldMap) -> int:
 
 
 def reduced(world_map: WorldMap) -> np.ndarray:
-    """The map's radiance, box-filtered to at most ``MAP_WIDTH_LIMIT`` wide (the last
-    block of a row or column averages the pixels it has)."""
-    radiance = world_map.radiance
-    factor = reduction(world_map)
+    """The map's radiance, box-filtered to at most ``MAP_WIDTH_LIMIT`` wide."""
+    return box_filtered(world_map.radiance, reduction(world_map))
+
+
+def box_filtered(pixels: np.ndarray, factor: int) -> np.ndarray:
+    """(H, W, C) pixels averaged over ``factor`` x ``factor`` blocks (the last block of
+    a row or column averages the pixels it has); unchanged for a factor of 1."""
     if factor == 1:
-        return radiance
-    rows = np.arange(0, radiance.shape[0], factor)
-    columns = np.arange(0, radiance.shape[1], factor)
-    sums = np.add.reduceat(np.add.reduceat(radiance.astype(np.float64), rows, axis=0), columns, axis=1)
-    counts = np.outer(np.diff(np.append(rows, radiance.shape[0])), np.diff(np.append(columns, radiance.shape[1])))
+        return pixels
+    rows = np.arange(0, pixels.shape[0], factor)
+    columns = np.arange(0, pixels.shape[1], factor)
+    sums = np.add.reduceat(np.add.reduceat(pixels.astype(np.float64), rows, axis=0), columns, axis=1)
+    counts = np.outer(np.diff(np.append(rows, pixels.shape[0])), np.diff(np.append(columns, pixels.shape[1])))
     return (sums / counts[..., None]).astype(np.float32)
 
 

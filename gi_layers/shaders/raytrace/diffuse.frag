@@ -121,7 +121,7 @@ void main() {
     bool front;
     uint owner0 = scene_instance(tri0, grid_hit_instance);
     Surface first = hit_surface(tri0, grid_hit_instance, uv0, normalize(d0), front);
-    vec4 shading0 = shading_texel(owner0, 0);
+    vec4 shading0 = surface_albedo(owner0, tri0, uv0);  // the colour at the hit's UV where an image gives it
     vec3 colour0 = shading0.w > 0.0 ? vec3(0.0) : shading0.rgb;  // glass has no diffuse colour
     direct_sum.w += float(u_samples);
     out_colour = vec4(colour0, 1.0);
@@ -150,7 +150,7 @@ void main() {
                 ends = true;
             } else {
                 uint owner = scene_instance(hit, grid_hit_instance);
-                vec4 shading = shading_texel(owner, 0);
+                vec4 shading = surface_albedo(owner, hit, uv);
                 vec4 emission = shading_texel(owner, 1);
                 albedo = shading.rgb;
                 ends = max3(albedo) <= 0.0 || shading.w > 0.0;

@@ -9,10 +9,31 @@
 // front winding and everything after it are as for the flattened copy (triangles.py).
 // Needs raytrace/grid.glsl, raytrace/surfaces.glsl and common/terminator.glsl.
 
-uniform sampler2D u_tri_normals;  // corner normals, same layout as u_tri_vertices
+// Corner normals, in u_tri_vertices' rows: 3 texels per triangle, or 4 where the scene
+// has UVs: then each corner's u is its normal texel's w and the fourth texel holds the
+// three v (gi_layers/core/raytrace/gpu.py, normal_texels). The width tells which.
+uniform sampler2D u_tri_normals;
+
+int hit_normal_texels() {
+    return textureSize(u_tri_normals, 0).x >> GRID_TRI_ROW_BITS;
+}
 
 vec3 hit_corner_normal(uint tri, int corner) {
-    return texelFetch(u_tri_normals, row_texel(tri, GRID_TRI_ROW_BITS, 3, corner), 0).xyz;
+    return texelFetch(u_tri_normals, row_texel(tri, GRID_TRI_ROW_BITS, hit_normal_texels(), corner), 0).xyz;
+}
+
+// The UV at a hit: the corners' UVs weighted by the tracer's barycentrics (1 - b.x - b.y,
+// b.x, b.y) on the triangle as stored (an instance's mirroring swaps nothing here:
+// corners and UVs are stored together). (0, 0) where the scene has no UVs.
+vec2 hit_texture_uv(uint tri, vec2 b) {
+    int per = hit_normal_texels();
+    if (per < 4) return vec2(0.0);
+    vec3 u = vec3(texelFetch(u_tri_normals, row_texel(tri, GRID_TRI_ROW_BITS, per, 0), 0).w,
+                  texelFetch(u_tri_normals, row_texel(tri, GRID_TRI_ROW_BITS, per, 1), 0).w,
+                  texelFetch(u_tri_normals, row_texel(tri, GRID_TRI_ROW_BITS, per, 2), 0).w);
+    vec3 v = texelFetch(u_tri_normals, row_texel(tri, GRID_TRI_ROW_BITS, per, 3), 0).xyz;
+    vec3 w = vec3(1.0 - b.x - b.y, b.x, b.y);
+    return vec2(dot(u, w), dot(v, w));
 }
 
 vec3 unit_or_zero(vec3 n) {

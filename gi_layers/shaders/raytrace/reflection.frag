@@ -46,8 +46,8 @@ float fresnel_dielectric(float cos_i, float eta, out float cos_t) {
 }
 
 // Radiance leaving opaque surface s towards the path (see the header).
-vec3 shade(Surface s, uint owner, ivec2 texel, int sample_index) {
-    vec4 a = shading_texel(owner, 0);
+vec3 shade(Surface s, uint owner, uint tri, vec2 b, ivec2 texel, int sample_index) {
+    vec4 a = surface_albedo(owner, tri, b);
     vec3 radiance = shading_texel(owner, 1).rgb;
     if (max3(a.rgb) <= 0.0) return radiance;
     vec3 direct = vec3(0.0);
@@ -89,12 +89,14 @@ void main() {
         int k = u_first_sample + i;
         Surface s = first;
         uint owner = owner0;
+        uint tri = tri0;
+        vec2 b = uv0;  // the hit's barycentrics, for its surface's image
         bool front = front0;
         vec3 d = dir0;
         vec3 colour = vec3(0.0);
         for (int depth = 0; depth <= u_max_depth; depth++) {
             float ior = shading_texel(owner, 0).w;
-            if (depth > 0 && ior <= 0.0) { colour = shade(s, owner, texel, k); break; }
+            if (depth > 0 && ior <= 0.0) { colour = shade(s, owner, tri, b, texel, k); break; }
             if (depth == u_max_depth) break;  // out of interfaces: black, as a renderer's bounce limit
             float cos_i = -dot(d, s.n);
             if (ior > 0.0) {
@@ -112,6 +114,7 @@ void main() {
             float t; uint hit; vec2 uv;
             if (!grid_trace(bounce_origin(s, d), d, 0.0, GRID_INFINITY, false, t, hit, uv)) { colour = world_radiance(d); break; }
             owner = scene_instance(hit, grid_hit_instance);
+            tri = hit; b = uv;
             s = hit_surface(hit, grid_hit_instance, uv, d, front);
         }
         sum.rgb += colour;
