@@ -148,6 +148,10 @@ def assert_agrees_with_cycles(scene, arrays, samples=CYCLES_SAMPLES):
     keep = agreement_keep(depth, surface_colours(arrays) if arrays.images else colours[0])
     colour_keep = keep & agreement_keep(depth, colours[0])
     same_surface = colour_keep & (np.abs(colours[0] - theirs[0]["diffuse_color"]).max(axis=-1) < 1e-5)
+    # The colour check must not pass on next to nothing. Without images colour_keep is
+    # keep itself; the hdri court's checker ground (its squares a few pixels across at
+    # 64 x 48, each edge dropped with a pixel either side) leaves 300 of keep's 1165
+    # pixels (26 %) of one colour all round: a fifth is what any of these scenes clears.
     assert same_surface.sum() > 0.95 * colour_keep.sum() and colour_keep.sum() > 0.2 * keep.sum()
     for name in ("diffuse_direct", "diffuse_indirect"):
         d, variance = ztest.from_halves([o.layers[name] for o in ours], [t[name] for t in theirs])

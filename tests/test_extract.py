@@ -249,11 +249,17 @@ def test_mapped_coordinates_and_other_interpolations_are_reported_as_approximate
     reasons = arrays.notes["approximate_materials"]
     assert any("not a UV map" in r for r in reasons) and reasons[next(r for r in reasons if "not a UV map" in r)] == [
         "Plane"]
-    scene, _, _ = _textured_plane(("Noise", 4, 4), interpolation="Cubic", extension="MIRROR")
+    # One note per cause: the coordinates, not the generic one for a texture-driven colour too.
+    assert not [r for r in reasons if "from a texture" in r]
+    scene, _, _ = _textured_plane(("Noise", 4, 4), shader="ShaderNodeBsdfDiffuse", projection="BOX")
+    reasons = extract(scene).notes["approximate_materials"]
+    assert list(reasons) == ["image texture with box projection: read as the unlinked colour"]
+    scene, _, _ = _textured_plane(("Noise", 4, 4), shader="ShaderNodeBsdfDiffuse", interpolation="Cubic",
+                                  extension="MIRROR")
     arrays = extract(scene)
-    assert len(arrays.images) == 1 and arrays.images[0].interpolation == "Linear"
-    assert {"image texture interpolation Cubic: read as Linear", "image texture extension MIRROR: read as REPEAT"} <= set(
-        arrays.notes["approximate_materials"])
+    assert len(arrays.images) == 1 and (arrays.images[0].interpolation, arrays.images[0].extension) == (
+        "Linear", "MIRROR")
+    assert set(arrays.notes["approximate_materials"]) == {"image texture interpolation Cubic: read as Linear"}
 
 
 def test_a_scene_without_images_reads_no_uvs():
@@ -262,3 +268,72 @@ def test_a_scene_without_images_reads_no_uvs():
     scenes.add_camera(scene, (0, 0, 5), (0, 0, 0))
     arrays = extract(scene)
     assert arrays.images == [] and arrays.meshes[0].corner_uvs is None
+
+
+def _link(ob, material):
+    """Give ``ob`` ``material`` in an object-linked slot: objects sharing one mesh can then
+    differ in material."""
+    ob.material_slots[0].link = "OBJECT"
+    ob.material_slots[0].material = material
+
+
+def test_objects_sharing_a_mesh_read_the_uv_map_their_own_material_asks():
+    """One mesh, three objects: the mesh's material reads the default UV map, one object's
+    own material reads a second map, another's reads no image. Each is read at its UVs."""
+    scene, plane, _ = _textured_plane(("Noise", 4, 4))
+    second = plane.data.uv_layers.new(name="Second")
+    uvs = np.random.default_rng(4).uniform(-2, 2, (len(plane.data.loops), 2)).astype(np.float32)
+    second.uv.foreach_set("vector", uvs.reshape(-1))
+    textured = plane.data.materials[0]
+    on_second = textured.copy()
+    node = on_second.node_tree.nodes.new("ShaderNodeUVMap")
+    node.uv_map = "Second"
+    image_node = next(n for n in on_second.node_tree.nodes if n.type == "TEX_IMAGE")
+    on_second.node_tree.links.new(node.outputs["UV"], image_node.inputs["Vector"])
+    plain = bpy.data.materials.new("Plain")
+    for name, material, x in (("Twin", on_second, 3.0), ("Untextured", plain, -3.0)):
+        ob = bpy.data.objects.new(name, plane.data)
+        scene.collection.objects.link(ob)
+        ob.location.x = x
+        _link(ob, material)
+    arrays = extract(scene)
+    default_uvs = _uvs_by_corner(plane, plane.data.uv_layers[0].name)
+    by_name = dict(zip(arrays.instance_names, range(len(arrays.instance_names)), strict=True))
+    mesh_of = {name: arrays.meshes[arrays.instance_mesh[i]] for name, i in by_name.items()}
+    np.testing.assert_array_equal(mesh_of["Plane"].corner_uvs, default_uvs)
+    np.testing.assert_array_equal(mesh_of["Twin"].corner_uvs, uvs)
+    assert mesh_of["Untextured"].corner_uvs is None
+    images = arrays.instance_shading.image
+    assert images[by_name["Plane"]] >= 0 and images[by_name["Twin"]] >= 0 and images[by_name["Untextured"]] == -1
+    render_layers(arrays, ["diffuse_color"], {"diffuse.samples": 1})  # every textured instance has UVs
+
+
+def test_every_object_reading_an_image_gets_its_notes():
+    """The image is read once; what it reads approximately is told of each object."""
+    scene, plane, _ = _textured_plane(("Tiles", 4, 4), shader="ShaderNodeBsdfDiffuse", interpolation="Smart")
+    image = bpy.data.images["Tiles"]
+    pixels = np.ones(4 * 4 * 4, np.float32)
+    pixels[3::4] = 0.5
+    image.alpha_mode = "STRAIGHT"
+    image.pixels.foreach_set(pixels)
+    image.pack()
+    twin = bpy.data.objects.new("Twin", plane.data)
+    scene.collection.objects.link(twin)
+    twin.location.x = 3.0
+    arrays = extract(scene)
+    assert len(arrays.images) == 1
+    reasons = arrays.notes["approximate_materials"]
+    for reason in ("image texture interpolation Smart: read as Linear",
+                   "base colour image with alpha below 1: its colour is read without the alpha"):
+        assert sorted(reasons[reason]) == ["Plane", "Twin"], (reason, reasons)
+
+
+def test_udim_tiles_are_read_as_their_first_tile_and_said_so():
+    scene, plane, _ = _textured_plane(("Noise", 4, 4), shader="ShaderNodeBsdfDiffuse")
+    tiled = bpy.data.images.new("UDIM", 4, 4, tiled=True)
+    tiled.tiles.new(tile_number=1002)
+    next(n for n in plane.data.materials[0].node_tree.nodes if n.type == "TEX_IMAGE").image = tiled
+    arrays = extract(scene)
+    assert len(arrays.images) == 1
+    assert arrays.notes["approximate_materials"] == {
+        "base colour image with UDIM tiles: the first tile is read at every UV": ["Plane"]}

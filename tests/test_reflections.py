@@ -125,6 +125,37 @@ def test_glass_slab_over_a_sunlit_diffuse_floor():
     assert np.all(np.abs(got.mean(axis=0) - expected) < 4 * sigma + 1e-4)
 
 
+def test_glass_slab_over_a_textured_floor_shows_the_image():
+    """The sunlit floor's base colour is an image through a UV map spanning the view: each
+    pixel sees, through the slab, the floor straight below it, whose radiance is its
+    texel's colour x S / pi (not the constant albedo)."""
+    from gi_layers.core.scene import BaseColorImage, build_mesh
+
+    ior, strength, samples = 1.45, 2.0, 64
+    sun = Light("SUN", direction=(0.0, 0.0, -1.0), color=(strength,) * 3, angle=0.0, cast_shadow=False)
+    scene = slab_scene(ior, [0.1, 0.1, 0.1], [0, 0, 0], [sun])
+    floor = scene.meshes[0]
+    # u, v = 0 .. 1 across the 4-unit view: 24 pixels over 4 x 3 texels, centres off texel edges
+    uvs = floor.vertex_positions[floor.corner_vertices, :2] / 4.0 + 0.5
+    scene.meshes[0] = build_mesh("quad", floor.vertex_positions, floor.corner_vertices, floor.corner_normals,
+                                 floor.triangles, uvs)
+    texels = np.random.default_rng(5).uniform(0.2, 1.0, (3, 4, 3)).astype(np.float32)
+    scene.images = [BaseColorImage(texels, interpolation="Closest", extension="CLIP")]
+    scene.instance_shading.image[:] = [0, -1]
+    got = reflection(scene, samples=samples, max_depth=32).reshape(24, 24, 3)
+    i = (np.arange(24) + 0.5) / 24 * 4  # the texel column under each pixel column
+    j = (1 - (np.arange(24) + 0.5) / 24) * 3  # row 0 of the output at the top: v = 1
+    floor_radiance = texels[j.astype(int)[:, None], i.astype(int)[None, :]] * strength / np.pi
+    expected, _ = fresnel_series(ior, floor_radiance, np.zeros(3))
+    # Per pixel its paths end on the floor (with its radiance) or in the black world: a
+    # binomial share p of the floor's radiance, as for the untextured floor.
+    p = expected / floor_radiance
+    pixel_sigma = np.sqrt(p * (1 - p) / samples) * floor_radiance
+    assert np.all(np.abs(got - expected) < ztest.threshold(got.size) * pixel_sigma + 1e-6)
+    flat, _ = fresnel_series(ior, 0.1 * strength / np.pi, np.zeros(3))
+    assert np.abs(got.mean(axis=(0, 1)) - flat).min() > 10 * pixel_sigma.max()
+
+
 def test_background_is_zero_and_samples_must_be_positive():
     # Under a bright world: the glass at the centre shows it, the background is 0 all the same.
     scene = slab_scene(1.5, [0.5, 0.5, 0.5], [0, 0, 0])

@@ -57,14 +57,14 @@ def mesh_arrays(name: str, mesh, uv_map: str | None = None) -> MeshArrays:
         mesh.loops.foreach_get("vertex_index", corner_vertices)
     if n_corner:
         mesh.corner_normals.foreach_get("vector", corner_normals)
-    uvs = None if uv_map is None else corner_uvs(mesh, uv_map)
+    uvs = None if uv_map is None else uv_map_floats(mesh, uv_map)
     return build_mesh(name, positions, corner_vertices, corner_normals, triangles, uvs)
 
 
-def corner_uvs(mesh, uv_map: str) -> np.ndarray:
-    """(C * 2,) float32: each corner's UV in the mesh's UV map ``uv_map`` ("": the
-    active render one), a plain copy of its corner attribute; zeros where the mesh has
-    no such map (Cycles reads a missing attribute as 0)."""
+def uv_map_floats(mesh, uv_map: str) -> np.ndarray:
+    """(C * 2,) float32: u, v of each corner in turn in the mesh's UV map ``uv_map``
+    ("": the active render one), a plain copy of its corner attribute; zeros where the
+    mesh has no such map (Cycles reads a missing attribute as 0)."""
     layers = mesh.uv_layers
     layer = layers.get(uv_map) if uv_map else next((uv for uv in layers if uv.active_render), None)
     uvs = np.zeros(len(mesh.loops) * 2, np.float32)
@@ -151,10 +151,14 @@ def arrays_from_depsgraph(depsgraph, view_layer_name: str, camera: Camera | None
         visibility = ray_visibility(ob)
         if not visibility:
             continue
-        key = (ob.type, ob.data.as_pointer() if ob.data is not None else ob.original.as_pointer())
+        # Objects sharing mesh data share its arrays, unless their materials read their
+        # base colour images through different UV maps (or one reads none): each such
+        # need is a mesh of its own, so every object is read at the UVs its image asks.
+        uv_map = image_uv_map(_first_material(ob))
+        key = (ob.type, ob.data.as_pointer() if ob.data is not None else ob.original.as_pointer(), uv_map)
         index = index_of.get(key)
         if index is None:
-            mesh = _read_geometry(ob, image_uv_map(_first_material(ob)))
+            mesh = _read_geometry(ob, uv_map)
             index = len(meshes) if mesh.triangle_count else -1  # -1: nothing to draw
             if mesh.triangle_count:
                 meshes.append(mesh)
@@ -536,30 +540,40 @@ def image_uv_map(material) -> str | None:
 def base_color_image(material, images: list, index: dict, note) -> tuple[int, float]:
     """(index into ``images``, weight) of the image a material's base colour reads,
     appending it to ``images`` the first time (-1, 1: none); ``note(reason)`` lists what
-    is read approximately."""
+    is read approximately. ``index`` keeps, per (image, interpolation, extension), its
+    entry and the reasons it is read approximately, told again for every object that
+    reads it."""
     shader = _surface_shader(material)
     node, uv_map, reason = image_link(shader)
     if node is None or reason is not None or node.image is None:
         return -1, 1.0
     key = (node.image.as_pointer(), node.interpolation, node.extension)
     if key not in index:
-        image = _base_color_image(node, note)
-        if image is None:
-            return -1, 1.0
-        index[key] = len(images)
-        images.append(image)
-    elif node.interpolation not in IMAGE_INTERPOLATIONS or node.extension not in IMAGE_EXTENSIONS:
-        _base_color_image(node, note, pixels=False)  # the same notes for this object
-    weight = 1.0
-    if shader.type == "BSDF_PRINCIPLED":  # as _shader_shading weighs the Principled BSDF's base colour
-        transmission = _value(shader, "Transmission Weight", "Transmission")
-        weight = (1.0 - _value(shader, "Metallic")) * (1.0 - transmission)
-    return index[key], weight
+        reasons: list[str] = []
+        image = _base_color_image(node, reasons.append)
+        if image is not None:
+            images.append(image)
+        index[key] = (len(images) - 1 if image is not None else -1, reasons)
+    entry, reasons = index[key]
+    for reason in reasons:
+        note(reason)
+    if entry < 0:
+        return -1, 1.0
+    return entry, principled_diffuse_weight(shader) if shader.type == "BSDF_PRINCIPLED" else 1.0
 
 
-def _base_color_image(node, note, pixels: bool = True) -> BaseColorImage | None:
-    """An Image Texture node's image as a ``BaseColorImage`` (None: no pixels), what it
-    reads approximately to ``note``."""
+def principled_diffuse_weight(node) -> float:
+    """The share of a Principled BSDF's base colour its diffuse layer shows: (1 -
+    metallic) x (1 - transmission), and none on a glass-like surface (transmission at
+    or above ``GLASS_TRANSMISSION``), which the colour layers end paths at."""
+    transmission = _value(node, "Transmission Weight", "Transmission")
+    glass = transmission >= GLASS_TRANSMISSION
+    return (1.0 - _value(node, "Metallic")) * (0.0 if glass else 1.0 - transmission)
+
+
+def _image_mode(node, note) -> tuple[str, str]:
+    """An Image Texture node's (interpolation, extension) as the shader reads them, what
+    it reads approximately to ``note``."""
     interpolation, extension = node.interpolation, node.extension
     if interpolation not in IMAGE_INTERPOLATIONS:
         note(f"image texture interpolation {interpolation}: read as Linear")
@@ -567,9 +581,14 @@ def _base_color_image(node, note, pixels: bool = True) -> BaseColorImage | None:
     if extension not in IMAGE_EXTENSIONS:
         note(f"image texture extension {extension}: read as REPEAT")
         extension = "REPEAT"
-    if not pixels:
-        return None
-    read = _image_rgb(node.image, note, "base colour")
+    return interpolation, extension
+
+
+def _base_color_image(node, note) -> BaseColorImage | None:
+    """An Image Texture node's image as a ``BaseColorImage`` (None: no pixels), what it
+    reads approximately to ``note``."""
+    interpolation, extension = _image_mode(node, note)
+    read = _image_rgb(node.image, note, base_colour=True)
     if read is None:
         note("image texture without pixels: read as the unlinked colour")
         return None
@@ -577,13 +596,25 @@ def _base_color_image(node, note, pixels: bool = True) -> BaseColorImage | None:
     return BaseColorImage(rgb, srgb, interpolation, extension, node.image.name)
 
 
-def _image_rgb(image, note, what: str) -> tuple[np.ndarray, bool] | None:
+# Image sources whose pixels are one of several: Blender holds one UDIM tile or one
+# frame of a sequence or movie, where Cycles picks the tile by UV and the frame by time.
+SEVERAL_PICTURES = {"TILED": "UDIM tiles: the first tile is read at every UV",
+                    "SEQUENCE": "image sequence: the frame Blender holds is read on every frame",
+                    "MOVIE": "movie: the frame Blender holds is read on every frame"}
+
+
+def _image_rgb(image, note, base_colour: bool) -> tuple[np.ndarray, bool] | None:
     """(H, W, 3) float32 pixels of an image, row 0 at the bottom, and whether they are
     sRGB-encoded (None: it has no pixels). Blender keeps float images in scene-linear
     colour; byte images keep their encoding: sRGB is told, linear and Non-Color are as
-    they are, any other space is read as linear (noted)."""
+    they are, any other space is read as linear (noted). ``base_colour``: the image is
+    an object's base colour (an alpha below 1, which the colour is read without, is
+    noted), else the world's map."""
+    what = "base colour" if base_colour else "environment"
     if image is None or not image.has_data and not _load(image):
         return None
+    if image.source in SEVERAL_PICTURES:
+        note(f"{what} image with {SEVERAL_PICTURES[image.source]}")
     w, h = image.size
     pixels = np.empty(w * h * 4, np.float32)
     image.pixels.foreach_get(pixels)
@@ -592,7 +623,7 @@ def _image_rgb(image, note, what: str) -> tuple[np.ndarray, bool] | None:
     srgb = not image.is_float and space == "sRGB"
     if not image.is_float and space != "sRGB" and space not in LINEAR_SPACES:
         note(f"{what} image colour space {space!r}: read as linear Rec. 709")
-    if what == "base colour" and rgba[..., 3].min(initial=1.0) < 1.0:
+    if base_colour and rgba[..., 3].min(initial=1.0) < 1.0:
         note("base colour image with alpha below 1: its colour is read without the alpha")
     return np.ascontiguousarray(rgba[..., :3]), srgb
 
@@ -644,14 +675,17 @@ def material_approximations(material) -> list[str]:
         if node.name in seen:
             continue
         seen.add(node.name)
-        exact = None  # the surface shader's base colour, when an image read exactly drives it
+        # The surface shader's base colour, when an image drives it: read exactly, or
+        # approximately for a reason of its own (one note per cause); an image without
+        # pixels is noted where its pixels are read (base_color_image).
+        explained = None
         if node.name == surface.name:
             image, uv_map, reason = image_link(node)
             if reason is not None:
                 reasons.append(reason)
-            elif image is not None and image.image is not None:
-                exact = BASE_COLOUR_SOCKETS[node.type]
-        if any(s.is_linked for s in node.inputs if s.name in COLOUR_INPUTS and s.name != exact):
+            if reason is not None or image is not None and image.image is not None:
+                explained = BASE_COLOUR_SOCKETS[node.type]
+        if any(s.is_linked for s in node.inputs if s.name in COLOUR_INPUTS and s.name != explained):
             reasons.append("colour, emission or weights from a texture or node: read as the unlinked value")
         glass = node.type == "BSDF_GLASS" or (
             node.type == "BSDF_PRINCIPLED" and _value(node, "Transmission Weight", "Transmission") >= GLASS_TRANSMISSION)
@@ -685,12 +719,10 @@ def _shader_shading(node, depth: int) -> tuple:
     kind = node.type
     if kind == "BSDF_PRINCIPLED":
         base = np.array(_value(node, "Base Color", default=(0.8, 0.8, 0.8)))
-        metallic = _value(node, "Metallic")
         strength = _value(node, "Emission Strength", default=1.0)
         emission = np.array(_value(node, "Emission Color", "Emission", default=black)) * strength
-        transmission = _value(node, "Transmission Weight", "Transmission")
-        glass = transmission >= GLASS_TRANSMISSION
-        albedo = base * (1.0 - metallic) * (0.0 if glass else 1.0 - transmission)
+        glass = _value(node, "Transmission Weight", "Transmission") >= GLASS_TRANSMISSION
+        albedo = base * principled_diffuse_weight(node)
         return tuple(albedo), tuple(emission), _value(node, "IOR", default=1.5) if glass else 0.0
     if kind == "BSDF_DIFFUSE":
         return _value(node, "Color", default=(0.8, 0.8, 0.8)), black, 0.0
@@ -760,7 +792,7 @@ def world_map(world, approximate: dict | None = None):
         return None
     node = colour.links[0].from_node
     note = lambda reason: noted(approximate, reason, WORLD)  # noqa: E731
-    read = _image_rgb(node.image, note, "environment")
+    read = _image_rgb(node.image, note, base_colour=False)
     if read is None:
         note("environment texture without an image: read as black")
         return WorldMap(np.zeros((1, 1, 3), np.float32), name="")

@@ -29,6 +29,7 @@ import numpy as np
 
 from . import openexr
 from .errors import GILayersError, OutputError
+from .scene import srgb_to_linear
 
 
 def openimageio():
@@ -277,11 +278,6 @@ def read_channels(path: str | os.PathLike) -> dict[str, np.ndarray]:
     return channels
 
 
-def _srgb_to_linear(encoded: np.ndarray) -> np.ndarray:
-    """The sRGB transfer function (IEC 61966-2-1), decoded."""
-    return np.where(encoded <= 0.04045, encoded / 12.92, ((encoded + 0.055) / 1.055) ** 2.4).astype(np.float32)
-
-
 def _colour_channels(names: list[str]) -> list[int]:
     """Indices of R, G, B (and A) in a channel list: plain ``R G B A``, else the first
     ``<layer>.<pass>.R/G/B`` group, ``Combined`` first (a Blender multilayer render)."""
@@ -347,7 +343,7 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
         raise GILayersError(f"image {path}: {exc}") from None
     image = np.ascontiguousarray(pixels[..., picked])
     if integer and "lin" not in colour_space:
-        image[..., :3] = _srgb_to_linear(np.clip(image[..., :3], 0.0, 1.0))
+        image[..., :3] = srgb_to_linear(np.clip(image[..., :3], 0.0, 1.0))
     if image.shape[2] == 4 and straight:
         image[..., :3] *= image[..., 3:]
     return image

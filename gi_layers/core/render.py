@@ -63,6 +63,7 @@ def render_layers(scene: SceneArrays, layers: Sequence[str], settings: dict | No
     settings = validate(settings or {}, GRAPH.passes)
     denoise.check_settings(plan.passes + plan.optional, settings)
     scene.require_geometry()
+    scene.require_images()
     used_inputs = check_inputs(scene, inputs, plan.inputs)
     started = time.perf_counter()
     frame = Frame(scene=scene, settings=settings, inputs=used_inputs,
@@ -140,6 +141,9 @@ class _Runner:
         self.timings.append({"name": pass_class.name, "seconds": elapsed - inner})
 
     def need(self, resource: str):
+        # What the asking pass queued so far is its own work: finished here, it is
+        # timed in that pass, not in the first producer run below.
+        gl.finish()
         for pass_class in GRAPH.producers(resource):
             self.run(pass_class)
         return self.frame.resources[resource]

@@ -120,7 +120,11 @@ def build_mesh(
         normals = np.where(finite[:, None], normals, np.float32(0))
     uvs = None
     if corner_uvs is not None:
-        uvs = np.asarray(corner_uvs, dtype=np.float32).reshape(-1, 2)
+        uvs = np.asarray(corner_uvs, dtype=np.float32)
+        # (C, 2), or flat (C * 2,) as Blender's foreach_get gives them
+        if not (uvs.ndim == 2 and uvs.shape[1] == 2 or uvs.ndim == 1 and uvs.size % 2 == 0):
+            raise SceneError(f"mesh {name!r}: corner UVs of shape {uvs.shape}, not (corners, 2) or (corners * 2,)")
+        uvs = uvs.reshape(-1, 2)
         if uvs.shape[0] != corner_vertices.shape[0]:
             raise SceneError(f"mesh {name!r}: {uvs.shape[0]} corner UVs for {corner_vertices.shape[0]} corners")
         if not np.isfinite(uvs).all():  # a non-finite UV reads as (0, 0)
@@ -272,7 +276,7 @@ def srgb_to_linear(encoded: np.ndarray) -> np.ndarray:
 
 
 IMAGE_INTERPOLATIONS = ("Linear", "Closest")  # BaseColorImage.interpolation: Blender's names, in the shaders' order
-IMAGE_EXTENSIONS = ("REPEAT", "EXTEND", "CLIP")  # BaseColorImage.extension: Blender's names, in the shaders' order
+IMAGE_EXTENSIONS = ("REPEAT", "EXTEND", "CLIP", "MIRROR")  # BaseColorImage.extension: Blender's names, in the shaders' order
 
 
 @dataclass
@@ -294,7 +298,9 @@ class BaseColorImage:
 
     def __post_init__(self):
         pixels = np.asarray(self.pixels, np.float32)
-        self.pixels = np.ascontiguousarray(pixels.reshape(pixels.shape[0], pixels.shape[1], 3))
+        if pixels.ndim != 3 or pixels.shape[2] != 3:
+            raise SceneError(f"image {self.name!r}: pixels of shape {pixels.shape}, not (height, width, 3) RGB")
+        self.pixels = np.ascontiguousarray(pixels)
         if min(self.pixels.shape[:2]) < 1:
             raise SceneError(f"image {self.name!r} is empty")
         if not np.isfinite(self.pixels).all():
@@ -436,8 +442,6 @@ class SceneArrays:
                 raise SceneError("instance_terminator_offset and instance_mesh differ in length")
         if self.instance_shading is not None and self.instance_shading.albedo.shape[0] != self.instance_mesh.shape[0]:
             raise SceneError("instance_shading and instance_mesh differ in length")
-        if self.instance_shading is not None and self.instance_shading.image.max(initial=-1) >= len(self.images):
-            raise SceneError("an instance refers to an image that does not exist")
         self.world_color = tuple(float(c) for c in np.asarray(self.world_color, np.float64).reshape(3))
         if not np.isfinite(self.world_color).all():
             raise SceneError("the world colour is NaN or infinite")
@@ -457,6 +461,31 @@ class SceneArrays:
                 "the scene has no renderable geometry: no visible mesh, curve, text or "
                 "metaball object with faces"
             )
+
+    def require_images(self) -> None:
+        """Refuse instances whose base colour image cannot be read as asked: an index
+        outside ``images``, or a mesh without corner UVs to read it at (the shader
+        would read every hit at UV (0, 0)). Checked at render time: extraction fills
+        ``instance_shading`` and ``images`` after the arrays are made."""
+        shading = self.instance_shading
+        if shading is None:
+            return
+        image = shading.image
+        if image.shape != self.instance_mesh.shape:
+            raise SceneError("instance_shading and instance_mesh differ in length")
+        bad = (image < -1) | (image >= len(self.images))
+        if bad.any():
+            raise SceneError(f"instance {self._instance_name(int(np.argmax(bad)))} refers to image "
+                             f"{int(image[bad][0])}, but the scene has {len(self.images)} (-1: none)")
+        without_uvs = np.array([m.corner_uvs is None for m in self.meshes], bool)
+        blind = (image >= 0) & without_uvs[self.instance_mesh]
+        if blind.any():
+            i = int(np.argmax(blind))
+            raise SceneError(f"instance {self._instance_name(i)} reads image {int(image[i])} but its mesh "
+                             f"{self.meshes[self.instance_mesh[i]].name!r} has no corner UVs")
+
+    def _instance_name(self, i: int) -> str:
+        return repr(self.instance_names[i]) if i < len(self.instance_names) else str(i)
 
     def statistics(self) -> dict:
         return {

@@ -32,7 +32,7 @@ from ..params import Param
 from ..raytrace import lights as light_gpu
 from ..raytrace.emitters import emitter_texture, scene_emitters
 from ..raytrace.progressive import accumulate
-from ..raytrace.shading import images_note, instance_shading, shading_texture
+from ..raytrace.shading import images_note, instance_shading, shading_atlas
 from ..raytrace.world import sampled_size, world_emits, world_textures
 from ..readback import place_in_output
 from .ao_common import camera_uniforms
@@ -98,7 +98,7 @@ class DiffusePass(Pass):
         with GLObjects() as scratch:
             shading_rows = instance_shading(scene)
             shading_rows[:emitters.area_density.size, 1, 3] = emitters.area_density  # emitters.glsl's p_A
-            shading = scratch.own(shading_texture(scene, shading_rows))
+            shading = shading_atlas(frame).texture_for(scene, shading_rows)
             lights, light_uniforms = light_gpu.light_texture(used)
             scratch.own(lights)
             emitter_rows, emitter_uniforms = emitter_texture(emitters)

@@ -39,7 +39,7 @@ from ..graph import Frame, LayerSpec, Pass
 from ..params import Param
 from ..raytrace import lights as light_gpu
 from ..raytrace.progressive import accumulate
-from ..raytrace.shading import shading_texture
+from ..raytrace.shading import shading_atlas
 from ..raytrace.world import world_textures
 from ..readback import place_in_output
 from .ao_common import camera_uniforms
@@ -86,7 +86,7 @@ class ReflectionRTPass(Pass):
         grid = frame.resources["grid"]
         size = frame.resources["gbuffer"].size
         with GLObjects() as scratch:
-            shading = scratch.own(shading_texture(scene))
+            shading = shading_atlas(frame).texture_for(scene)
             lights, light_uniforms = light_gpu.light_texture(scene.lights)
             scratch.own(lights)
             world, world_uniforms = world_textures(scene, scratch)

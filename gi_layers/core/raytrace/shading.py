@@ -9,10 +9,16 @@ codes into ``IMAGE_INTERPOLATIONS`` / ``IMAGE_EXTENSIONS``.
 The images share the texture with the instances' rows (one sampler, where a program
 may have no more than 16), laid on shelves across its width, each read texel by texel
 (the shader filters and wraps by hand, as Cycles does). An image with a side above
-``IMAGE_SIDE_LIMIT`` is box-filtered down by a whole factor first, in linear colour
-(its encoded sRGB values decoded): a diffuse bounce integrates over far more than a
-block, and the report says so. A scene without images has no image rows: it costs
-nothing more than the instances' texels.
+``box_filter.SIDE_LIMIT`` is box-filtered down by a whole factor first, in linear
+colour (its encoded sRGB values decoded): a diffuse bounce integrates over far more
+than a block, and the report says so. A scene without images has no image rows: it
+costs nothing more than the instances' texels.
+
+The images are laid out and uploaded once (``ImageAtlas``) and the texture kept from
+one frame to the next while the images are the same (compared exactly, as the
+G-buffer's mesh uploads are): an animation re-extracts every frame, but its textures
+rarely change. Each pass writes only its instance rows into it before it traces
+(``ImageAtlas.texture_for``), as they differ between passes (the diffuse pass's p_A).
 """
 
 from __future__ import annotations
@@ -23,15 +29,15 @@ from .. import gl
 from ..errors import GILayersError
 from ..gpu_layout import SHADING_ROW_BITS, SHADING_TEXELS
 from ..scene import DEFAULT_ALBEDO, IMAGE_EXTENSIONS, IMAGE_INTERPOLATIONS, BaseColorImage, SceneArrays, srgb_to_linear
-from .world import box_filtered
+from . import box_filter
 
 ATLAS_WIDTH = SHADING_TEXELS << SHADING_ROW_BITS  # the texture's width: a row of instances
-IMAGE_SIDE_LIMIT = 2048
+RESOURCE = "shading_atlas"  # the frame's ImageAtlas (frame.resources), shared by the passes
 
 
 def instance_shading(scene: SceneArrays) -> np.ndarray:
     """(I, SHADING_TEXELS, 4) float32 per scene instance, without image placements
-    (``shading_texture`` adds them): what the shader looks a hit's shading up by (a
+    (``ImageAtlas.texture_for`` adds them): what the shader looks a hit's shading up by (a
     flattened triangle and an instanced mesh's instance both name their scene instance)."""
     data = np.zeros((max(1, scene.instance_mesh.size), SHADING_TEXELS, 4), np.float32)
     shading = scene.instance_shading
@@ -47,7 +53,7 @@ def instance_shading(scene: SceneArrays) -> np.ndarray:
 
 def reduction(image: BaseColorImage) -> int:
     """The side of the pixel blocks an image is box-filtered by (1: none)."""
-    return max(1, int(np.ceil(max(image.pixels.shape[:2]) / IMAGE_SIDE_LIMIT)))
+    return box_filter.reduction(max(image.pixels.shape[:2]))
 
 
 def sampled_pixels(image: BaseColorImage) -> tuple[np.ndarray, bool]:
@@ -56,7 +62,7 @@ def sampled_pixels(image: BaseColorImage) -> tuple[np.ndarray, bool]:
     if factor == 1:
         return image.pixels, image.srgb
     linear = srgb_to_linear(image.pixels) if image.srgb else image.pixels
-    return box_filtered(linear, factor), False
+    return box_filter.box_filtered(linear, factor), False
 
 
 def shelf_layout(sizes: list[tuple[int, int]], width: int) -> tuple[np.ndarray, int]:
@@ -73,38 +79,92 @@ def shelf_layout(sizes: list[tuple[int, int]], width: int) -> tuple[np.ndarray, 
     return corners, y + shelf
 
 
-def shading_texture(scene: SceneArrays, rows: np.ndarray | None = None):
-    """The shading texture of ``scene``: ``rows`` (default ``instance_shading``) with
-    each instance's image placement, then the images."""
-    rows = instance_shading(scene) if rows is None else rows.copy()
-    instance_rows = gl.rows_for(rows.shape[0], SHADING_ROW_BITS)
-    images = [sampled_pixels(image) for image in scene.images]
-    corners, atlas_rows = shelf_layout([(p.shape[1], p.shape[0]) for p, _ in images], ATLAS_WIDTH)
-    height = instance_rows + atlas_rows
-    limit = gl.context().info["GL_MAX_TEXTURE_SIZE"]
-    if height > limit:
-        raise GILayersError(f"the scene's {len(images)} base colour images need {atlas_rows} rows of {ATLAS_WIDTH} "
-                            f"texels, over this GPU's texture limit of {limit}")
-    data = np.zeros((height, ATLAS_WIDTH, 4), np.float32)
-    shading = scene.instance_shading
-    if images and shading is not None:
-        count = scene.instance_mesh.size
-        which = shading.image
-        textured = which >= 0
-        sizes = np.array([p.shape[1::-1] for p, _ in images], np.float32)  # (w, h)
-        codes = np.array([[IMAGE_INTERPOLATIONS.index(image.interpolation), IMAGE_EXTENSIONS.index(image.extension),
-                           float(srgb)] for image, (_, srgb) in zip(scene.images, images, strict=True)], np.float32)
-        placement = np.concatenate([corners + [0, instance_rows], sizes], axis=1).astype(np.float32)
-        rows[:count][textured, 2] = placement[which[textured]]
-        rows[:count][textured, 3, :3] = codes[which[textured]]
-        rows[:count][textured, 3, 3] = shading.image_weight[textured]
-    padded = np.zeros((instance_rows << SHADING_ROW_BITS, SHADING_TEXELS, 4), np.float32)
-    padded[:rows.shape[0]] = rows
-    data[:instance_rows] = padded.reshape(instance_rows, ATLAS_WIDTH, 4)
-    for (pixels, _), (x, y) in zip(images, corners, strict=True):
-        h, w, _ = pixels.shape
-        data[instance_rows + y:instance_rows + y + h, x:x + w, :3] = pixels
-    return gl.data_texture((ATLAS_WIDTH, height), 4, data.tobytes(), "f4")
+def _same_images(kept: list[BaseColorImage], images: list[BaseColorImage]) -> bool:
+    return len(kept) == len(images) and all(
+        (a.srgb, a.interpolation, a.extension) == (b.srgb, b.interpolation, b.extension)
+        and (a.pixels is b.pixels or np.array_equal(a.pixels, b.pixels)) for a, b in zip(kept, images, strict=True))
+
+
+class ImageAtlas:
+    """A scene's base colour images laid out in the shading texture below ``rows``
+    rows of instances, uploaded once; ``texture_for`` fills the instance rows."""
+
+    def __init__(self, images: list[BaseColorImage], instance_rows: int):
+        self.images, self.instance_rows = list(images), instance_rows
+        sampled = [sampled_pixels(image) for image in images]
+        corners, atlas_rows = shelf_layout([(p.shape[1], p.shape[0]) for p, _ in sampled], ATLAS_WIDTH)
+        height = instance_rows + atlas_rows
+        limit = gl.context().info["GL_MAX_TEXTURE_SIZE"]
+        if height > limit:
+            raise GILayersError(f"the scene's {len(images)} base colour images need {atlas_rows} rows of "
+                                f"{ATLAS_WIDTH} texels, over this GPU's texture limit of {limit}")
+        sizes = np.array([p.shape[1::-1] for p, _ in sampled], np.float32).reshape(-1, 2)  # (w, h)
+        # (x0, y0, width, height) and (interpolation, extension, sRGB-encoded): texels 2 and 3's
+        self.placement = np.concatenate([corners + [0, instance_rows], sizes], axis=1).astype(np.float32)
+        self.codes = np.array([[IMAGE_INTERPOLATIONS.index(image.interpolation),
+                                IMAGE_EXTENSIONS.index(image.extension), float(srgb)]
+                               for image, (_, srgb) in zip(images, sampled, strict=True)], np.float32).reshape(-1, 3)
+        # Texels outside the instance rows and the images are never read: left unwritten.
+        self.texture = gl.data_texture((ATLAS_WIDTH, height), 4, None, "f4")
+        for (pixels, _), (x, y) in zip(sampled, corners, strict=True):
+            h, w, _ = pixels.shape
+            texels = np.ones((h, w, 4), np.float32)
+            texels[..., :3] = pixels
+            self.texture.write(texels, viewport=(int(x), int(instance_rows + y), w, h))
+
+    def holds(self, images: list[BaseColorImage], instance_rows: int) -> bool:
+        return instance_rows == self.instance_rows and _same_images(self.images, images)
+
+    def texture_for(self, scene: SceneArrays, rows: np.ndarray | None = None):
+        """The shading texture with ``rows`` (default ``instance_shading``) and each
+        instance's image placement in its instance rows."""
+        rows = instance_shading(scene) if rows is None else rows.copy()
+        shading = scene.instance_shading
+        if self.images and shading is not None:
+            count = scene.instance_mesh.size
+            which = shading.image
+            textured = which >= 0
+            rows[:count][textured, 2] = self.placement[which[textured]]
+            rows[:count][textured, 3, :3] = self.codes[which[textured]]
+            rows[:count][textured, 3, 3] = shading.image_weight[textured]
+        padded = np.zeros((self.instance_rows << SHADING_ROW_BITS, SHADING_TEXELS, 4), np.float32)
+        padded[:rows.shape[0]] = rows
+        self.texture.write(padded, viewport=(0, 0, ATLAS_WIDTH, self.instance_rows))
+        return self.texture
+
+    def release(self) -> None:
+        self.texture.release()
+
+
+class AtlasCache:
+    """The latest frame's ``ImageAtlas``, kept for the next frame while its images stay."""
+
+    def __init__(self):
+        self.atlas: ImageAtlas | None = None
+        gl.on_release(self.clear)
+
+    def get(self, scene: SceneArrays) -> ImageAtlas:
+        instance_rows = gl.rows_for(max(1, scene.instance_mesh.size), SHADING_ROW_BITS)
+        if self.atlas is None or not self.atlas.holds(scene.images, instance_rows):
+            self.clear()
+            self.atlas = ImageAtlas(scene.images, instance_rows)
+        return self.atlas
+
+    def clear(self) -> None:
+        if self.atlas is not None:
+            self.atlas.release()
+            self.atlas = None
+
+
+ATLASES = AtlasCache()
+
+
+def shading_atlas(frame) -> ImageAtlas:
+    """The frame's ``ImageAtlas``, looked up once and shared by its passes (it outlives
+    the frame: ``ATLASES`` keeps it)."""
+    if RESOURCE not in frame.resources:
+        frame.resources[RESOURCE] = ATLASES.get(frame.scene)
+    return frame.resources[RESOURCE]
 
 
 def images_note(scene: SceneArrays) -> list[str]:
@@ -113,6 +173,7 @@ def images_note(scene: SceneArrays) -> list[str]:
     for image in scene.images:
         h, w = image.pixels.shape[:2]
         factor = reduction(image)
-        sampled = f", box-filtered to {-(-w // factor)}x{-(-h // factor)}" if factor > 1 else ""
+        sw, sh = box_filter.filtered_size(w, h, factor)
+        sampled = f", box-filtered to {sw}x{sh}" if factor > 1 else ""
         notes.append(f"{image.name!r} ({w}x{h}{sampled}, {image.interpolation}, {image.extension})")
     return notes

@@ -76,7 +76,7 @@ def flatten(scene: SceneArrays, box: tuple[np.ndarray, np.ndarray] | None = None
         vertex_of_corner = np.take(mesh.corner_vertices, corners)
         tri_positions = np.take(mesh.vertex_positions, vertex_of_corner, axis=0).astype(np.float64).reshape(-1, 3, 3)
         tri_normals = np.take(mesh.corner_normals, corners, axis=0).astype(np.float64).reshape(-1, 3, 3)
-        tri_uvs = corner_uvs(mesh) if with_uvs else None
+        tri_uvs = triangle_uvs(mesh) if with_uvs else None
         per_chunk = max(1, FLATTEN_CHUNK // mesh.triangle_count)
         for start in range(0, chosen.size, per_chunk):
             instances = chosen[start:start + per_chunk]
@@ -121,11 +121,15 @@ def flatten(scene: SceneArrays, box: tuple[np.ndarray, np.ndarray] | None = None
                      instance, visibility, np.concatenate(uv_chunks) if uv_chunks else None)
 
 
-def corner_uvs(mesh) -> np.ndarray:
-    """(T, 3, 2) float32: a mesh's triangles' corner UVs (zeros for a mesh without)."""
+def triangle_uvs(mesh) -> np.ndarray:
+    """(T, 3, 2) float32: the UVs at each of a mesh's triangles' three corners, from its
+    per-corner ``MeshArrays.corner_uvs`` (zeros for a mesh without)."""
     if mesh.corner_uvs is None:
         return np.zeros((mesh.triangle_count, 3, 2), np.float32)
     return np.take(mesh.corner_uvs, mesh.triangles.reshape(-1), axis=0).reshape(-1, 3, 2)
+
+
+corner_uvs = triangle_uvs  # the name raytrace/instances.py imports it by
 
 
 def determinants(scene: SceneArrays) -> np.ndarray:

@@ -9,7 +9,7 @@ cumulative table over all pixels in row order, in the map texture's alpha: the s
 picks a pixel by one binary search and takes its probability as the difference of two
 stored entries, so the density it divides by is exactly the one it sampled with, to the
 last bit of float32 (a pixel too dim to move the table is never picked, and its light
-comes with the bounces alone). Maps wider than ``MAP_WIDTH_LIMIT`` are box-filtered
+comes with the bounces alone). Maps wider than ``box_filter.SIDE_LIMIT`` are box-filtered
 down first (the average keeps each block's light; a diffuse surface integrates far
 wider than a block).
 """
@@ -21,31 +21,19 @@ import numpy as np
 from .. import gl
 from ..gl_objects import GLObjects
 from ..scene import SceneArrays, WorldMap
+from . import box_filter
 from .emitters import LUMINANCE
-
-MAP_WIDTH_LIMIT = 2048
 
 
 def reduction(world_map: WorldMap) -> int:
-    """The side of the pixel blocks the map is box-filtered by (1: none)."""
-    return max(1, int(np.ceil(world_map.radiance.shape[1] / MAP_WIDTH_LIMIT)))
+    """The side of the pixel blocks the map is box-filtered by (1: none): by its
+    width, which an equirectangular map has twice its height of."""
+    return box_filter.reduction(world_map.radiance.shape[1])
 
 
 def reduced(world_map: WorldMap) -> np.ndarray:
-    """The map's radiance, box-filtered to at most ``MAP_WIDTH_LIMIT`` wide."""
-    return box_filtered(world_map.radiance, reduction(world_map))
-
-
-def box_filtered(pixels: np.ndarray, factor: int) -> np.ndarray:
-    """(H, W, C) pixels averaged over ``factor`` x ``factor`` blocks (the last block of
-    a row or column averages the pixels it has); unchanged for a factor of 1."""
-    if factor == 1:
-        return pixels
-    rows = np.arange(0, pixels.shape[0], factor)
-    columns = np.arange(0, pixels.shape[1], factor)
-    sums = np.add.reduceat(np.add.reduceat(pixels.astype(np.float64), rows, axis=0), columns, axis=1)
-    counts = np.outer(np.diff(np.append(rows, pixels.shape[0])), np.diff(np.append(columns, pixels.shape[1])))
-    return (sums / counts[..., None]).astype(np.float32)
+    """The map's radiance, box-filtered to at most ``box_filter.SIDE_LIMIT`` wide."""
+    return box_filter.box_filtered(world_map.radiance, reduction(world_map))
 
 
 def sampling_table(radiance: np.ndarray) -> tuple[np.ndarray, float]:
@@ -87,9 +75,8 @@ def world_textures(scene: SceneArrays, owner: GLObjects) -> tuple[dict, dict]:
 
 def sampled_size(world_map: WorldMap) -> tuple[int, int]:
     """(width, height) of the map as it is sampled."""
-    factor = reduction(world_map)
     h, w = world_map.radiance.shape[:2]
-    return -(-w // factor), -(-h // factor)
+    return box_filter.filtered_size(w, h, reduction(world_map))
 
 
 def world_emits(scene: SceneArrays) -> bool:

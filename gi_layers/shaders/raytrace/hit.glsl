@@ -24,7 +24,8 @@ vec3 hit_corner_normal(uint tri, int corner) {
 
 // The UV at a hit: the corners' UVs weighted by the tracer's barycentrics (1 - b.x - b.y,
 // b.x, b.y) on the triangle as stored (an instance's mirroring swaps nothing here:
-// corners and UVs are stored together). (0, 0) where the scene has no UVs.
+// corners and UVs are stored together). (0, 0) where the scene has no UVs, which no
+// instance reading an image has (SceneArrays.require_images refuses it).
 vec2 hit_texture_uv(uint tri, vec2 b) {
     int per = hit_normal_texels();
     if (per < 4) return vec2(0.0);

@@ -32,11 +32,19 @@ int wrap_periodic(int i, int n) {
     return i >= 0 ? r : (n - r) % n;
 }
 
+// i reflected back and forth over 0 .. n - 1, each edge texel repeated once at the fold
+// (Cycles' wrap_mirror: texel -1 is texel 0, texel n is texel n - 1).
+int wrap_mirror(int i, int n) {
+    int m = abs(i + (i < 0 ? 1 : 0)) % (2 * n);
+    return m >= n ? 2 * n - m - 1 : m;
+}
+
 // Texel (i, j) of an image placed at corner with size, by its extension: Repeat wraps
-// around, Extend clamps to the border, Clip reads 0 outside.
+// around, Extend clamps to the border, Clip reads 0 outside, Mirror reflects.
 vec3 image_texel(ivec2 corner, ivec2 size, int extension, int i, int j) {
     ivec2 ij = ivec2(i, j);
     if (extension == IMAGE_REPEAT) ij = ivec2(wrap_periodic(i, size.x), wrap_periodic(j, size.y));
+    else if (extension == IMAGE_MIRROR) ij = ivec2(wrap_mirror(i, size.x), wrap_mirror(j, size.y));
     else if (extension == IMAGE_EXTEND) ij = clamp(ij, ivec2(0), size - 1);
     else if (extension == IMAGE_CLIP && (any(lessThan(ij, ivec2(0))) || any(greaterThanEqual(ij, size))))
         return vec3(0.0);
@@ -45,8 +53,9 @@ vec3 image_texel(ivec2 corner, ivec2 size, int extension, int i, int j) {
 
 // An image's colour at texture coordinate uv as Cycles' image lookup gives it
 // (kernel/device/cpu/image.h): Linear blends the four texels around
-// (u w - 1/2, v h - 1/2) bilinearly; Closest takes texel floor(u w, v h). An sRGB-encoded image is filtered encoded and decoded after,
-// as Cycles treats 8-bit sRGB images. Row 0 is v = 0.
+// (u w - 1/2, v h - 1/2) bilinearly; Closest takes texel floor(u w, v h). An sRGB-encoded
+// image is filtered encoded and decoded after, as Cycles treats 8-bit sRGB images. Row 0
+// is v = 0.
 vec3 image_colour(vec4 place, vec4 mode, vec2 uv) {
     ivec2 corner = ivec2(place.xy), size = ivec2(place.zw);
     int extension = int(mode.y);
