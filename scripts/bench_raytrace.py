@@ -14,6 +14,11 @@ arrays through both tracers:
   the camera), from the hit point stepped off the surface, any hit within a short
   AO distance: the rays ``ao_rt`` traces.
 
+Rays are laid out as the image's rows (``trace_rays``' ``width``), as a render's
+fragments are: llvmpipe shades 4x4 blocks of neighbouring rays together, and rays laid
+1,024 to a row would put rays from distant pixels side by side (in both scenes every
+camera ray hits, so the AO rays keep their pixels' places too).
+
 Reported per scene: grid statistics (cells, references per triangle, empty share),
 build seconds and ns per triangle, GPU bytes, rays per second of the grid tracer in
 both modes (``single`` one shader, ``staged`` one pass per stage; times include the
@@ -165,7 +170,7 @@ def embree_trace(scene, origins, directions, dists, occluded: bool, threads: int
     return merged, seconds, cpu
 
 
-def gpu_trace(textures, mode, origins, directions, tmin, tmax, any_hit):
+def gpu_trace(textures, mode, origins, directions, tmin, tmax, any_hit, width=WIDTH):
     stats = {}
     o = np.ascontiguousarray(origins, np.float32)
     d = np.ascontiguousarray(directions, np.float32)
@@ -175,13 +180,13 @@ def gpu_trace(textures, mode, origins, directions, tmin, tmax, any_hit):
     gl.finish()
     start, cpu = time.perf_counter(), time.process_time()
     if mode == "staged":
-        hits = trace_staged(textures, o, d, lo, hi, any_hit, stats)
+        hits = trace_staged(textures, o, d, lo, hi, any_hit, stats, width=width)
     else:
-        hits = trace_rays(textures, o, d, lo, hi, any_hit, mode=mode)
+        hits = trace_rays(textures, o, d, lo, hi, any_hit, mode=mode, width=width)
     return hits, time.perf_counter() - start, time.process_time() - cpu, stats
 
 
-def run_size(target, densities, modes, repeat, with_embree, embree_threads, scene_name="terrain"):
+def run_size(target, densities, modes, repeat, with_embree, embree_threads, scene_name="terrain", ray_width=WIDTH):
     rows = []
     vertices = SCENES[scene_name](target)
     tris = Triangles(vertices, np.zeros_like(vertices), np.zeros(vertices.shape[0], np.float32))
@@ -224,7 +229,8 @@ def run_size(target, densities, modes, repeat, with_embree, embree_threads, scen
                 times, cpus = [], []
                 for _ in range(repeat):
                     hits, seconds, cpu, extra = gpu_trace(textures, mode, o, d, 0.0,
-                                                          np.inf if kind == "primary" else AO_DISTANCE, kind == "ao")
+                                                          np.inf if kind == "primary" else AO_DISTANCE, kind == "ao",
+                                                          ray_width)
                     times.append(seconds)
                     cpus.append(cpu)
                 seconds, cpu = float(np.median(times)), float(np.median(cpus))
@@ -312,6 +318,8 @@ def main(argv=None):
     parser.add_argument("--no-embree", action="store_true")
     parser.add_argument("--embree-threads", type=int, default=2)
     parser.add_argument("--json", type=Path, default=ROOT / "build" / "bench" / "raytrace.json")
+    parser.add_argument("--ray-width", type=int, default=WIDTH,
+                        help="rays to a row of the ray textures (the image's width keeps its rows)")
     args = parser.parse_args(argv)
     modes = args.modes.split(",")
     with gl.current():  # GI Layers leaves no context current between calls: hold it for the run
@@ -327,7 +335,7 @@ def run(args, modes):
     for name in args.scenes.split(","):
         for size in (int(s) for s in args.sizes.split(",")):
             rows += run_size(size, [float(d) for d in args.densities.split(",")], modes, args.repeat,
-                             not args.no_embree, args.embree_threads, name)
+                             not args.no_embree, args.embree_threads, name, args.ray_width)
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     table = markdown(rows)
     renderer = gl.renderer_info()

@@ -10,7 +10,8 @@ from gi_layers.core import gl
 from gi_layers.core.camera import Camera
 from gi_layers.core.gpu_layout import INSTANCE_REFERENCE, NO_INSTANCE, NO_TRIANGLE
 from gi_layers.core.raytrace.gpu import GridTextures, trace_rays
-from gi_layers.core.raytrace.instances import build_scene_grid
+from gi_layers.core.raytrace import instances as instances_module
+from gi_layers.core.raytrace.instances import MeshGridCache, build_scene_grid
 from gi_layers.core.raytrace.triangles import flatten
 from gi_layers.core.render import render_layers
 from gi_layers.core.scene import (VISIBLE_ALL, VISIBLE_CAMERA, VISIBLE_SHADOW, InstanceShading, LightPaths, SceneArrays,
@@ -184,6 +185,69 @@ def test_a_mesh_grid_is_reused_while_its_arrays_are_unchanged():
     fourth = build_scene_grid(SceneArrays(CAMERA, [edited], np.zeros(5, np.int32), moved), density=2.0,
                               instancing="on")[1]
     assert fourth.statistics()["mesh_grids_reused"] == 0
+
+
+def test_a_large_mesh_placed_once_is_kept_in_object_space_when_seen_again(monkeypatch):
+    # A still frame flattens it; the next frame of the same mesh (the camera moved: other
+    # matrices, equal arrays) keeps it in object space and the one after reuses that
+    # grid. An edited mesh, or one mostly beyond what rays can reach, is flattened.
+    monkeypatch.setattr(instances_module, "MESH_GRIDS", MeshGridCache())
+    monkeypatch.setattr(instances_module, "OBJECT_SPACE_MIN_TRIANGLES", 512)
+
+    def frame(shift, sphere_scale=1.0, box=None, instancing="auto"):
+        sphere = mesh_of("sphere", geodesic_sphere(0.5, 3, [0, 0, 0]) * sphere_scale)  # 512 triangles
+        floor = mesh_of("floor", [[[-4, -1, -8], [4, -1, 0], [4, -1, -8]]])
+        matrices = np.array([np.eye(4), np.eye(4)])
+        matrices[0, :3, 3] = [shift, 0, -4]
+        scene = SceneArrays(CAMERA, [sphere, floor], np.array([0, 1]), matrices)
+        world, kept = build_scene_grid(scene, box, instancing=instancing)
+        return world, kept.statistics()
+
+    world, first = frame(0.0)
+    assert first["instances"] == 0 and world.triangles.count == 513
+    world, second = frame(0.1)
+    assert second["instances"] == 1 and second["mesh_grids_built"] == 1 and world.triangles.count == 1
+    _, third = frame(0.2)
+    assert third["instances"] == 1 and third["mesh_grids_reused"] == 1
+    _, edited = frame(0.3, sphere_scale=1.001)
+    assert edited["instances"] == 0
+    _, off = frame(0.3, sphere_scale=1.001, instancing="off")
+    _, after_off = frame(0.3, sphere_scale=1.001)
+    assert off["instances"] == 0 and after_off["instances"] == 0  # "off" remembers nothing
+    # Rays reach only the sphere's left third: flattening keeps just that part.
+    reach = (np.array([-10.0, -10.0, -10.0]), np.array([0.1 - 0.2, 10.0, 10.0]))
+    frame(0.1, box=reach)
+    _, clipped = frame(0.1, box=reach)
+    assert clipped["instances"] == 0
+
+
+def test_a_mesh_kept_in_object_space_renders_as_flattened(monkeypatch):
+    # The same frame twice: the second keeps the large mesh in object space (its rays
+    # enter it as an instance, walking it to their end where it is a top cell's only
+    # instance), and its layers are the first's but for rays float32 sends the other
+    # way at an edge.
+    monkeypatch.setattr(instances_module, "MESH_GRIDS", MeshGridCache())
+    monkeypatch.setattr(instances_module, "OBJECT_SPACE_MIN_TRIANGLES", 512)
+    rng = np.random.default_rng(7)
+    base = field_scene(rng)
+    # A soup of 2,048 triangles that shadow each other, apart from the field, so its top
+    # cells list it alone: each AO ray walks it to the ray's end, and a pixel's later
+    # rays must not take the earlier rays' walks for their own.
+    blob = mesh_of("blob", rng.normal(0, 0.5, (2048, 1, 3)) + rng.normal(0, 0.15, (2048, 3, 3)))
+    place = np.eye(4)
+    place[:3, 3] = [2.0, -0.5, -5.0]
+    camera = Camera(resolution=(96, 72), lens_mm=35.0, sensor_width=36.0, clip_start=0.01, clip_end=1000.0,
+                    camera_to_world=np.eye(4))
+    scene = SceneArrays(camera, [*base.meshes, blob], np.append(base.instance_mesh, 3),
+                        np.concatenate([base.instance_to_camera, [place]]), world_color=(0.6, 0.7, 0.8),
+                        ao_distance=1.5)
+    settings = {"ao_rt.samples": 8, "ao_rt.denoise": "off", "grid.instancing": "on"}  # the field in object space
+    flat = render_layers(scene, ["ao_rt"], settings)
+    kept = render_layers(scene, ["ao_rt"], settings)
+    assert flat.report["scene"]["grid"]["instances"] == 32
+    assert kept.report["scene"]["grid"]["instances"] == 33 and kept.report["scene"]["grid"]["mesh_grids_built"] == 1
+    differ = np.abs(kept.layers["ao_rt"] - flat.layers["ao_rt"]).max(axis=-1) > 1e-4
+    assert differ.mean() < 0.01, f"{differ.mean():.2%} of pixels differ"
 
 
 def test_layers_of_instanced_meshes_are_those_of_their_flattened_copies():

@@ -167,6 +167,12 @@ def test_random_soups_match_the_brute_force(density):
     point = v[:, 0] * (1 - w.sum(1))[:, None] + v[:, 1] * w[:, :1] + v[:, 2] * w[:, 1:]
     on_ray = o[h] + d[h] * hits.t[h, None]
     assert np.abs(point - on_ray).max() < 1e-4
+    # Laid out otherwise (37 rays to a row, as an image's rows would be), each ray
+    # keeps its own answer: the layout changes which rays share a block, nothing else.
+    for mode in MODES:
+        rows = trace_rays(tex, o, d, mode=mode, width=37)
+        for field in ("triangle", "t", "uv"):
+            np.testing.assert_array_equal(getattr(rows, field), getattr(hits, field), err_msg=f"{mode} {field}")
     release(tex)
 
 

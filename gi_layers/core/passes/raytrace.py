@@ -117,8 +117,9 @@ class GridPass(Pass):
     parameters = {
         "density": Param(grid_build.DEFAULT_DENSITY, 0.01, 64.0, "leaf cells per triangle in each top cell (the resolution heuristic's lambda)"),
         "memory_mb": Param(grid_build.DEFAULT_MEMORY_MB, 16.0, 1.0e6, "refuse to build a grid needing more memory than this (MB)"),
-        "instancing": Param("auto", doc="meshes placed many times kept once in object space (auto: where it saves "
-                            "enough triangles; on: every mesh placed more than once; off: all copies flattened)",
+        "instancing": Param("auto", doc="meshes kept once in object space, their grids reused across frames (auto: "
+                            "meshes placed many times where that saves enough triangles, and large meshes placed "
+                            "once; on: also every mesh placed more than once; off: all copies flattened)",
                             choices=INSTANCING_CHOICES),
     }
     Settings = GridSettings

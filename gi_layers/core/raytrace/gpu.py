@@ -21,7 +21,7 @@ from ..gpu_layout import (INSTANCE_MIRRORED, INSTANCE_ROW_BITS, INSTANCE_TEXELS,
 from ..scene import VISIBLE_ALL
 from .grid import Grid
 from .instances import Instances
-from .rays import Hits, ray_arrays, ray_textures
+from .rays import RAY_TEXTURE_WIDTH, Hits, ray_arrays, ray_textures
 from .staged import trace_staged
 
 
@@ -213,24 +213,26 @@ class _Packed:
 
 
 def trace_rays(grid: GridTextures, origins, directions, tmin=0.0, tmax=np.inf,
-               any_hit: bool = False, mode: str = "single", visibility: int = VISIBLE_ALL) -> Hits:
+               any_hit: bool = False, mode: str = "single", visibility: int = VISIBLE_ALL,
+               width: int = RAY_TEXTURE_WIDTH) -> Hits:
     """Trace rays ``origins + t * directions``, t in (tmin, tmax]; nearest hits (or any
     hit) among the objects with any of the ``visibility`` bits. Directions need not be
-    unit length: t is in their units."""
+    unit length: t is in their units. Rays of an image's pixels, row by row, trace as a
+    render's do when ``width`` is the image's (``rays.RAY_TEXTURE_WIDTH``)."""
     with gl.current():  # current for this call (and restored after), also when called on its own
-        return _trace_rays(grid, origins, directions, tmin, tmax, any_hit, mode, visibility)
+        return _trace_rays(grid, origins, directions, tmin, tmax, any_hit, mode, visibility, width)
 
 
-def _trace_rays(grid, origins, directions, tmin, tmax, any_hit, mode, visibility) -> Hits:
+def _trace_rays(grid, origins, directions, tmin, tmax, any_hit, mode, visibility, width) -> Hits:
     origins, directions, tmin, tmax = ray_arrays(origins, directions, tmin, tmax)
     tmax = np.minimum(tmax, np.float32(3.0e38))
     n = origins.shape[0]
     if mode == "staged":
-        return trace_staged(grid, origins, directions, tmin, tmax, any_hit, visibility=visibility)
+        return trace_staged(grid, origins, directions, tmin, tmax, any_hit, visibility=visibility, width=width)
     if mode != "single":
         raise ValueError(f"unknown trace mode {mode!r}")
     ctx = gl.context()
-    size, (o_tex, d_tex) = ray_textures(origins, directions, tmin, tmax)
+    size, (o_tex, d_tex) = ray_textures(origins, directions, tmin, tmax, width)
     out = ctx.texture(size, 4, dtype="f4")
     out_tri = ctx.texture(size, 2, dtype="u4")
     fbo = ctx.framebuffer(color_attachments=[out, out_tri])

@@ -14,11 +14,21 @@ it is kept between builds (``MeshGridCache``): the next frame of an animation, o
 bake after a render, reuses it while the mesh's arrays are unchanged, and the report
 says how many grids were built and how many reused.
 
-Flattening stays where it is cheaper: a mesh placed once, or whose instances add
-fewer than ``INSTANCING_MIN_TRIANGLES`` triangles in all, is traced as world-space
-triangles (no matrix per ray, and one grid over everything). ``instancing`` picks:
-``auto`` (that rule), ``on`` (every mesh placed more than once kept in object space)
-or ``off`` (everything flattened).
+A large mesh placed once (``OBJECT_SPACE_MIN_TRIANGLES``) is kept in object space
+too once a build sees it again unchanged: a moving camera changes every view-space
+vertex, so a grid over flattened triangles is built again every frame, while the
+object-space grid is built once for the rest of an animation, or for every later
+render of a scene being tweaked. Its rays pay an instance's entry (``grid.glsl``
+makes it once per ray for a top cell's only instance: about a fifth more ``ao_rt``
+time at 1080p, README), so a frame rendered once, as a farm's one-frame task is,
+stays flattened and pays nothing.
+
+Flattening stays where it is cheaper: a small mesh placed once, a large one mostly
+beyond what rays can reach (flattening keeps only the triangles there), or a mesh
+whose instances add fewer than ``INSTANCING_MIN_TRIANGLES`` triangles in all, is
+traced as world-space triangles (no matrix per ray, and one grid over everything).
+``instancing`` picks: ``auto`` (those rules), ``on`` (also every mesh placed more than
+once kept in object space) or ``off`` (everything flattened).
 """
 
 from __future__ import annotations
@@ -30,8 +40,8 @@ import numpy as np
 from ..gpu_layout import INSTANCE_TEXELS
 from ..scene import VISIBLE_ALL, SceneArrays, same_arrays
 from . import grid as grid_build
-from .triangles import (DEFAULT_TERMINATOR_OFFSET, Triangles, corner_uvs, determinants, flatten, instance_boxes,
-                        placed_instances)
+from .triangles import (DEFAULT_TERMINATOR_OFFSET, Triangles, determinants, flatten, instance_boxes,
+                        placed_instances, triangle_uvs)
 
 INSTANCING_CHOICES = ("auto", "on", "off")
 # Below this many triangles over all of a mesh's copies, flattening costs less than
@@ -39,6 +49,16 @@ INSTANCING_CHOICES = ("auto", "on", "off")
 # instancing table), a 1080p frame of 16 AO rays per pixel breaks even near 2M flattened
 # triangles, where the flattened build takes about 10 s and 250 MB of GPU memory.
 INSTANCING_MIN_TRIANGLES = 1 << 20
+# A mesh placed once with this many triangles keeps its grid in object space when seen
+# again: each later frame saves its build (about 4 us a triangle here) against rays
+# that pay an instance's entry, measured with scripts/bench_frames.py (README, "Frames
+# of an animation"): near this size the build costs what the entry adds to a 1080p
+# frame of ao_rt at medium (4 rays per pixel), and far less at smaller frames.
+OBJECT_SPACE_MIN_TRIANGLES = 1 << 17
+# ... and when this share of it lies where rays can reach: the rest of its grid is built
+# for nothing, where flattening would have left it out.
+OBJECT_SPACE_MIN_REACHABLE = 0.5
+REACH_SAMPLE = 4096  # vertices sampled to judge that share
 INSTANCE_BYTES_GPU = 4 * 4 * INSTANCE_TEXELS + 4  # its record and a reference or more
 
 
@@ -93,7 +113,7 @@ def object_space_triangles(mesh) -> Triangles:
     vertices = np.take(mesh.vertex_positions, np.take(mesh.corner_vertices, corners), axis=0).reshape(-1, 3, 3)
     normals = np.take(mesh.corner_normals, corners, axis=0).reshape(-1, 3, 3)
     count = mesh.triangle_count
-    uvs = None if mesh.corner_uvs is None else corner_uvs(mesh)
+    uvs = None if mesh.corner_uvs is None else triangle_uvs(mesh)
     return Triangles(vertices.astype(np.float32), normals.astype(np.float32), np.zeros(count, np.float32),
                      np.zeros(count, np.int32), None, uvs)
 
@@ -102,10 +122,23 @@ class MeshGridCache:
     """Object-space grids of the meshes the last build instanced, by mesh name, each
     kept with the arrays and density it was built from: a later build reuses a grid only
     when those are equal (compared in full: a cheap pass next to the build), and keeps
-    only the grids it used, so the cache never holds more than one scene's meshes."""
+    only the grids it used, so the cache never holds more than one scene's meshes.
+
+    It also remembers the arrays of the large meshes placed once that the last build
+    flattened (``seen``), so the next build can tell one it sees again unchanged."""
 
     def __init__(self):
         self._grids: dict[str, tuple] = {}
+        self._seen: dict[str, tuple] = {}
+
+    def seen_unchanged(self, mesh) -> bool:
+        """Whether the last build had this mesh, with equal arrays, flattened or kept."""
+        kept = self._grids.get(mesh.name)
+        arrays = kept[0] if kept is not None else self._seen.get(mesh.name)
+        return arrays is not None and same_arrays(arrays, mesh)
+
+    def remember(self, meshes) -> None:
+        self._seen = {mesh.name: mesh.arrays for mesh in meshes}
 
     def get(self, mesh, density: float, memory_limit_mb: float) -> tuple[grid_build.Grid, bool]:
         """The mesh's grid and whether it was reused."""
@@ -136,11 +169,34 @@ def instanced_meshes(scene: SceneArrays, box, instancing: str) -> dict[int, np.n
     chosen = {}
     for index, mesh in enumerate(scene.meshes):
         placed = placed_instances(scene, index, dets, box)
-        if placed.size < 2:
-            continue
-        if instancing == "on" or placed.size * mesh.triangle_count >= INSTANCING_MIN_TRIANGLES:
+        if placed.size == 1:
+            if large_single(scene, index, placed, box) and MESH_GRIDS.seen_unchanged(mesh):
+                chosen[index] = placed
+        elif placed.size and (instancing == "on" or placed.size * mesh.triangle_count >= INSTANCING_MIN_TRIANGLES):
             chosen[index] = placed
     return chosen
+
+
+def large_single(scene: SceneArrays, mesh_index: int, placed: np.ndarray, box) -> bool:
+    """A mesh placed once, large enough and enough of it within reach to keep in object
+    space when seen again."""
+    return (placed.size == 1 and scene.meshes[mesh_index].triangle_count >= OBJECT_SPACE_MIN_TRIANGLES
+            and _mostly_reachable(scene, mesh_index, int(placed[0]), box))
+
+
+def _mostly_reachable(scene: SceneArrays, mesh_index: int, instance: int, box) -> bool:
+    """Whether at least ``OBJECT_SPACE_MIN_REACHABLE`` of a placed mesh's vertices lie
+    inside ``box`` (None: the whole scene), judged on an even sample of at most
+    ``REACH_SAMPLE`` of them, so an object-space grid holds little that rays cannot
+    reach (a flattened copy keeps only what they can)."""
+    if box is None:
+        return True
+    positions = scene.meshes[mesh_index].vertex_positions
+    sample = positions[::max(1, positions.shape[0] // REACH_SAMPLE)].astype(np.float64)
+    m = scene.instance_to_camera[instance]
+    placed = sample @ m[:3, :3].T + m[:3, 3]
+    inside = ((placed >= box[0]) & (placed <= box[1])).all(axis=1)
+    return bool(inside.mean() >= OBJECT_SPACE_MIN_REACHABLE)
 
 
 def build_scene_grid(scene: SceneArrays, box=None, density: float = grid_build.DEFAULT_DENSITY,
@@ -174,6 +230,9 @@ def build_scene_grid(scene: SceneArrays, box=None, density: float = grid_build.D
         instances = Instances(mesh_grids, mesh, to_view, placed.astype(np.int32), visibility.astype(np.uint32),
                               offsets.astype(np.float32), boxes, reused)
     MESH_GRIDS.keep_only(scene.meshes[i].name for i in kept)
+    dets = determinants(scene)
+    MESH_GRIDS.remember([] if instancing == "off" else
+                        (scene.meshes[i] for i in flat if large_single(scene, i, placed_instances(scene, i, dets, box), box)))
     world = grid_build.build(triangles, density, memory_limit_mb - used / 2**20, box, instances.boxes)
     _check_budget(used + world.statistics()["gpu_bytes"], memory_limit_mb, triangles.count + instances.unique_triangles)
     return world, instances

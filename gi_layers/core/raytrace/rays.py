@@ -15,6 +15,9 @@ import numpy as np
 from .. import gl
 from ..gpu_layout import NO_TRIANGLE
 
+# Rays to a row of the ray textures, unless the caller gives its image's width: rays
+# from an image's pixels keep their rows then, so the rays a GPU (or llvmpipe, in 4x4
+# blocks) shades together are neighbours that take similar paths, as in a render.
 RAY_TEXTURE_WIDTH = 1024
 
 
@@ -30,12 +33,12 @@ class Hits:
         return self.triangle != NO_TRIANGLE
 
 
-def ray_textures(origins, directions, tmin, tmax):
+def ray_textures(origins, directions, tmin, tmax, width: int = RAY_TEXTURE_WIDTH):
     """Rays as two RGBA32F textures, one texel per ray (origin, tmin) and (direction,
-    tmax), RAY_TEXTURE_WIDTH to a row; the extra texels of the last row are padding."""
+    tmax), ``width`` to a row; the extra texels of the last row are padding."""
     n = origins.shape[0]
-    rows = max(1, -(-n // RAY_TEXTURE_WIDTH))
-    size = (min(max(n, 1), RAY_TEXTURE_WIDTH), rows)
+    rows = max(1, -(-n // width))
+    size = (min(max(n, 1), width), rows)
     padded = size[0] * size[1]
     o = np.zeros((padded, 4), np.float32)
     d = np.zeros((padded, 4), np.float32)

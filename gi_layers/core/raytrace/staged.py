@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING
 from .. import gl
 from ..gpu_layout import NO_INSTANCE, NO_TRIANGLE, RAY_ACTIVE, RAY_WAIT
 from ..scene import VISIBLE_ALL
-from .rays import Hits, ray_textures
+from .rays import RAY_TEXTURE_WIDTH, Hits, ray_textures
 
 if TYPE_CHECKING:
     from .gpu import GridTextures
@@ -75,20 +75,20 @@ def _state_set(ctx, size, depth):
 
 def trace_staged(grid: GridTextures, origins: np.ndarray, directions: np.ndarray, tmin: np.ndarray,
                  tmax: np.ndarray, any_hit: bool = False, stats: dict | None = None,
-                 visibility: int = VISIBLE_ALL) -> Hits:
+                 visibility: int = VISIBLE_ALL, width: int = RAY_TEXTURE_WIDTH) -> Hits:
     """The same contract as ``gpu.trace_rays`` (arrays already float32 and broadcast).
 
     ``stats``, when given, receives ``iterations`` (intersector + traverser rounds)
     and ``unfinished`` (the query's count after each round): what the benchmark reports.
     """
     with gl.current():  # current for this call (and restored after), also when called on its own
-        return _trace_staged(grid, origins, directions, tmin, tmax, any_hit, stats, visibility)
+        return _trace_staged(grid, origins, directions, tmin, tmax, any_hit, stats, visibility, width)
 
 
-def _trace_staged(grid, origins, directions, tmin, tmax, any_hit, stats, visibility) -> Hits:
+def _trace_staged(grid, origins, directions, tmin, tmax, any_hit, stats, visibility, width) -> Hits:
     ctx = gl.context()
     n = origins.shape[0]
-    size, (o_tex, d_tex) = ray_textures(origins, directions, tmin, tmax)
+    size, (o_tex, d_tex) = ray_textures(origins, directions, tmin, tmax, width)
     depth = ctx.depth_texture(size)
     sets = [_state_set(ctx, size, depth), _state_set(ctx, size, depth)]
     mark = ctx.texture(size, 1, dtype="f1")

@@ -62,6 +62,12 @@ uint grid_ray_mask = 0xFFFFFFFFu;
 // The instance of the best hit so far (NO_INSTANCE: a world-space triangle), kept
 // beside the hit's triangle by every function that updates the hit.
 uint grid_hit_instance = NO_INSTANCE;
+// The instance this ray has walked to its end (NO_INSTANCE: none), so later top cells
+// listing it skip it (intersect_large_list). The staged traversal keeps it between
+// passes as a float (stages.glsl), exact below GRID_WALKED_LIMIT; instances above
+// that are walked cell by cell, in both modes alike.
+uint grid_walked_instance = NO_INSTANCE;
+#define GRID_WALKED_LIMIT 16777216u
 
 // Texel k of item `index` in a texture of rows holding 2^row_bits items of `per` texels
 // each (gi_layers/core/raytrace/gpu.py lays the data textures out so).
@@ -359,16 +365,25 @@ float instance_walk_start(GridRay g, vec3 d) {
 }
 
 // A world top cell's large list: large triangles, and instances (INSTANCE_REFERENCE),
-// each walked over the ray's part inside the cell, up to tmax.
+// each walked over the ray's part inside the cell, up to tmax. The only instance of a
+// list is walked to the ray's end instead: a large mesh spans many top cells, and
+// entering it again in each (its matrix, box and grids) would cost more than its
+// triangles. The hits found beyond the cell are exact for that instance, and a later
+// cell's geometry nearer than them still replaces them, so the nearest hit is the
+// same; the later cells listing it then skip it (grid_walked_instance).
 bool intersect_large_list(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, uint first, uint count, GridRay g,
                           float tmax, inout float best_t, inout uint best_tri, inout vec2 best_uv) {
     float from = -GRID_INFINITY;  // set at the first instance: most lists hold triangles alone
     for (uint k = first; k < first + count; k++) {
         uint ref = reference(k);
         if ((ref & INSTANCE_REFERENCE) != 0u) {
+            uint instance = ref & ~INSTANCE_REFERENCE;
+            if (instance == grid_walked_instance) continue;
+            bool only = from == -GRID_INFINITY && k == first + count - 1;  // instances come last in a list
             if (from == -GRID_INFINITY) from = instance_walk_start(g, d);
-            if (trace_instance(ref & ~INSTANCE_REFERENCE, o, d, tmin, from, tmax, any_hit, best_t, best_tri, best_uv)
-                && any_hit) return true;
+            if (only && instance < GRID_WALKED_LIMIT) grid_walked_instance = instance;
+            if (trace_instance(instance, o, d, tmin, from, instance == grid_walked_instance ? g.t_end : tmax, any_hit,
+                               best_t, best_tri, best_uv) && any_hit) return true;
             continue;
         }
         float t; vec2 uv;
@@ -401,7 +416,7 @@ bool grid_intersect_cell(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, G
 
 // The whole loop in one shader. Returns true on a hit with t in (tmin, tmax].
 bool grid_trace(vec3 o, vec3 d, float tmin, float tmax, bool any_hit, out float t, out uint tri, out vec2 uv) {
-    t = tmax; tri = NO_TRIANGLE; uv = vec2(0.0); grid_hit_instance = NO_INSTANCE;
+    t = tmax; tri = NO_TRIANGLE; uv = vec2(0.0); grid_hit_instance = NO_INSTANCE; grid_walked_instance = NO_INSTANCE;
     GridRay g;
     if (!grid_enter(o, d, tmin, tmax, g)) return false;
     RayShear r = ray_shear(d);

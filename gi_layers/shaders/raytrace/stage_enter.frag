@@ -16,6 +16,7 @@ void main() {
     r.best_uv = vec2(0.0);
     r.best_tri = NO_TRIANGLE;
     r.best_instance = NO_INSTANCE;
+    r.walked_instance = NO_INSTANCE;
     if (grid_enter(o.xyz, d.xyz, o.w, d.w, r.g)) {
         r.state = top_cell_occupied(r.g.cell) ? uint(RAY_WAIT) : uint(RAY_ACTIVE);
     } else {

@@ -19,8 +19,10 @@ void main() {
         vec4 o = texelFetch(u_ray_origin, texel, 0);
         vec3 d = texelFetch(u_ray_direction, texel, 0).xyz;
         grid_hit_instance = r.best_instance;
+        grid_walked_instance = r.walked_instance;
         bool done = grid_intersect_cell(o.xyz, d, ray_shear(d), o.w, u_any_hit, r.g, r.best_t, r.best_tri, r.best_uv);
         r.best_instance = grid_hit_instance;
+        r.walked_instance = grid_walked_instance;
         r.state = done ? uint(RAY_INACTIVE) : uint(RAY_ACTIVE);
     }
     store_ray(r);

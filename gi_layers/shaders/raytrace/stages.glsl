@@ -3,7 +3,7 @@
 // multiple render targets and ping-ponged between two framebuffers (a pass never reads
 // the texture it writes). Needs raytrace/grid.glsl (GridRay, RAY_* states) first.
 //   attachment 0  RGBA32F   t_next.xyz, t_end   (the traverser's DDA state)
-//   attachment 1  RGBA32F   best t, barycentric u, v, 0
+//   attachment 1  RGBA32F   best t, barycentric u, v, the instance walked to the ray's end (-1: none)
 //   attachment 2  RGBA32UI  cell (x | y << 10 | z << 20), state, best triangle, its instance
 // The cell packs in 30 bits because grid.py caps each axis at 1024 cells.
 //
@@ -27,6 +27,7 @@ struct StagedRay {
     vec2 best_uv;
     uint best_tri;
     uint best_instance;  // grid_hit_instance between passes
+    uint walked_instance;  // grid_walked_instance between passes
 };
 
 uint pack_cell(ivec3 c) {
@@ -50,11 +51,12 @@ StagedRay load_ray(ivec2 texel) {
     r.best_uv = hit.yz;
     r.best_tri = info.z;
     r.best_instance = info.w;
+    r.walked_instance = hit.w < 0.0 ? NO_INSTANCE : uint(hit.w);
     return r;
 }
 
 void store_ray(StagedRay r) {
     out_dda = vec4(r.g.t_next, r.g.t_end);
-    out_hit = vec4(r.best_t, r.best_uv, 0.0);
+    out_hit = vec4(r.best_t, r.best_uv, r.walked_instance == NO_INSTANCE ? -1.0 : float(r.walked_instance));
     out_info = uvec4(pack_cell(r.g.cell), r.state, r.best_tri, r.best_instance);
 }
