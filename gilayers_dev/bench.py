@@ -75,8 +75,11 @@ SHEET_PEER = 16  # the Cycles sample count shown on the contact sheet
 
 
 def ao_methods() -> list[str]:
-    """The AO layers of the pass graph: a new ``ao_*`` layer is benchmarked unasked."""
-    return [name for name in GRAPH.layer_specs if name.startswith("ao_")]
+    """The AO methods of the pass graph: a new ``ao_*`` layer is benchmarked unasked.
+    A layer that picks one of them at run time (``ao``, whose producer has ``may_need``)
+    is none: its numbers are its pick's, and its EXR pass is named as Cycles' AO pass,
+    which the references are read by."""
+    return [name for name in GRAPH.layer_specs if name.startswith("ao_") and not GRAPH.producer[name].may_need]
 
 
 def is_ray_traced(layer: str) -> bool:

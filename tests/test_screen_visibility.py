@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from panel import drawn, registered, render_demo
 from synthetic import aligned_box, quad
 from synthetic_gtao import corner_visibility, look_at, world_scene
 from test_cli import gilayers
@@ -211,45 +212,18 @@ def test_the_cli_warns_inside_the_closed_room_and_not_in_the_open(tmp_path):
     assert report["scene"]["screen_space"]["ao_ssao"]["likely_biased"] is False
 
 
-class _Labels:
-    """A UILayout stand-in for ``ui.draw_warnings``: records its labels."""
-
-    def __init__(self):
-        self.labels = []
-
-    def column(self, **kwargs):
-        return self
-
-    def label(self, text="", icon="NONE"):
-        self.labels.append((text, icon))
-
-
 def test_the_panel_shows_the_current_frames_warning(tmp_path, capfd):
-    import bpy
+    from gi_layers.blender import render_integration, ui
 
-    import gi_layers
-    from gi_layers.blender import render_integration, scenes, ui
-
-    gi_layers.register()
-    try:
-        scene = scenes.build("closed_room")
-        scenes.set_resolution(scene, 48, 27)
-        settings = bpy.context.view_layer.gi_layers
-        settings.enabled, settings.use_ao, settings.ao_method, settings.preset = True, True, "ao_ssao", "LOW"
-        assert bpy.ops.gi_layers.render(directory=str(tmp_path)) == {"FINISHED"}
-        (line,) = json.loads(next(tmp_path.glob("*.json")).read_text())["warnings"]
+    with registered():
+        scene, settings, report = render_demo(tmp_path, "closed_room", "ao_ssao")
+        (line,) = report["warnings"]
         assert render_integration.warnings(settings) == [line]
-        layout = _Labels()
-        ui.draw_warnings(layout, render_integration.warnings(settings))
-        assert " ".join(text for text, _ in layout.labels) == line
+        layout = drawn(ui.draw_warnings, render_integration.warnings(settings))
+        assert layout.text == line
         assert layout.labels[0][1] == "ERROR" and all(len(text) <= ui.WARNING_COLUMNS for text, _ in layout.labels)
         assert f"GI Layers: frame {scene.frame_current}: {line}" in capfd.readouterr().out  # the operator's report
-        # An open scene's frame clears it.
-        scene = scenes.build("corner_room")
-        scenes.set_resolution(scene, 48, 27)
-        settings = bpy.context.view_layer.gi_layers
-        settings.enabled, settings.use_ao, settings.ao_method, settings.preset = True, True, "ao_ssao", "LOW"
-        assert bpy.ops.gi_layers.render(directory=str(tmp_path / "open")) == {"FINISHED"}
+        # An open scene's frame clears it, and the panel draws nothing for it.
+        _, settings, _ = render_demo(tmp_path / "open", "corner_room", "ao_ssao")
         assert render_integration.warnings(settings) == []
-    finally:
-        gi_layers.unregister()
+        assert drawn(ui.draw_warnings, []).columns == 0

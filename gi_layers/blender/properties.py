@@ -25,7 +25,6 @@ RESOLUTIONS = (("PRESET", "Preset", "the preset's AO resolution", 0),
                ("0.5", "Half", "AO at half the output resolution, upsampled depth-aware", 2),
                ("0.25", "Quarter", "AO at a quarter of the output resolution, upsampled depth-aware", 3))
 DEFAULT_METHOD = "ao_gtao"
-AUTO_METHOD = "ao"  # the layer that picks its method per frame (core/passes/ao_auto.py)
 DENOISE_HELP = {"off": "no denoising: the raw, unbiased estimate",
                 "fast": "edge-aware a-trous filter guided by the surfaces (GLSL)",
                 "quality": "Open Image Denoise, the library behind Blender's Denoise node"}
@@ -37,19 +36,26 @@ def _graph():
     return GRAPH
 
 
+def auto_method() -> str:
+    """The layer that picks its AO method per frame: the Method menu's Auto."""
+    from ..core.passes.ao_auto import AOAutoPass
+
+    return AOAutoPass.name
+
+
 def is_ao_layer(name: str) -> bool:
     """The AO layers: the methods (``ao_*``) and ``ao``, which picks one per frame."""
-    return name == AUTO_METHOD or name.startswith("ao_")
+    return name == auto_method() or name.startswith("ao_")
 
 
 def ao_methods() -> list[str]:
     """AO layers in the graph's order, ``ao`` (Auto) first: the choices of the Method menu."""
     names = [name for name in _graph().layer_specs if is_ao_layer(name)]
-    return sorted(names, key=lambda name: name != AUTO_METHOD)
+    return sorted(names, key=lambda name: name != auto_method())
 
 
 def _method_label(name: str) -> str:
-    return "Auto" if name == AUTO_METHOD else name[3:].upper()
+    return "Auto" if name == auto_method() else name[3:].upper()
 
 
 def extra_layers() -> list[str]:

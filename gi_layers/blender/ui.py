@@ -15,22 +15,25 @@ from . import classes, properties, render_integration
 WARNING_COLUMNS = 60  # characters of a warning per line of the panel
 
 
-def draw_warnings(layout, lines: list[str]) -> None:
-    """The current frame's warnings (its report's), wrapped to the panel's width."""
+def _draw_wrapped(layout, lines: list[str], icon: str) -> None:
+    """``lines`` wrapped to the panel's width, ``icon`` before each line's first row;
+    nothing at all (not an empty column) when there are none."""
     if not lines:
         return
     col = layout.column(align=True)
     for line in lines:
         for i, part in enumerate(textwrap.wrap(line, WARNING_COLUMNS)):
-            col.label(text=part, icon="ERROR" if i == 0 else "BLANK1")
+            col.label(text=part, icon=icon if i == 0 else "BLANK1")
+
+
+def draw_warnings(layout, lines: list[str]) -> None:
+    """The current frame's warnings (its report's)."""
+    _draw_wrapped(layout, lines, "ERROR")
 
 
 def draw_choices(layout, lines: list[str]) -> None:
-    """The method the Auto AO layer ran for the current frame and why, wrapped."""
-    col = layout.column(align=True)
-    for line in lines:
-        for i, part in enumerate(textwrap.wrap(line, WARNING_COLUMNS)):
-            col.label(text=part, icon="INFO" if i == 0 else "BLANK1")
+    """The method the Auto AO layer ran for the current frame and why."""
+    _draw_wrapped(layout, lines, "INFO")
 
 
 def draw_settings(layout, settings, scene) -> None:
@@ -46,7 +49,7 @@ def draw_settings(layout, settings, scene) -> None:
     col = layout.column()
     col.active = settings.use_ao
     col.prop(settings, "ao_method")
-    draw_choices(col, render_integration.choices(settings) if settings.ao_method == properties.AUTO_METHOD else [])
+    draw_choices(col, render_integration.choices(settings) if settings.ao_method == properties.auto_method() else [])
     col.prop(settings, "preset")
     col.prop(settings, "use_world_distance")
     row = col.row()

@@ -65,6 +65,13 @@ class InputSpec:
 INPUTS = {"color": InputSpec("color", "a colour image", (3, 4))}
 
 
+def _need_outside_runner(resource: str):
+    """``Frame.need`` of a frame no runner drives: only ``render.render_layers`` runs
+    the producers a pass picks at run time."""
+    raise GILayersError(f"{resource} was asked for at run time, but this frame is not being rendered by "
+                        "render_layers, which runs the passes a pass picks")
+
+
 @dataclass
 class Frame:
     """Everything one render of one frame shares between its passes.
@@ -85,7 +92,7 @@ class Frame:
     requested: frozenset = frozenset()
     # resource -> its value, running its producers first if they have not run (set by
     # the runner, ``render.render_layers``): how a pass gets one of its ``may_need``.
-    need: Callable[[str], object] | None = None
+    need: Callable[[str], object] = _need_outside_runner
     # What passes chose at run time and why, for the report (``choices.<layer>``).
     choices: dict = field(default_factory=dict)
 

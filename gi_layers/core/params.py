@@ -16,6 +16,7 @@ from typing import Mapping
 from .errors import GILayersError
 
 PRESET_NAMES = ("low", "medium", "high", "ultra")
+DEFAULT_PRESET = "medium"  # what a pass runs at when no preset is set
 SHARED = {"ao_distance": "AO radius in scene units (default: the world's AO distance, as Cycles)"}
 
 
@@ -87,16 +88,22 @@ class PassSettings:
             raise ValueError(f"pass {pass_name}: {cls.__name__} has fields {declared}, its parameters are {expected}")
 
 
+def preset_name(pass_name: str, settings: Mapping[str, object]) -> str:
+    """The preset ``pass_name`` runs at under ``settings``: ``<pass>.preset``, else
+    ``preset``, else ``DEFAULT_PRESET``."""
+    return str(settings.get(f"{pass_name}.preset", settings.get("preset", DEFAULT_PRESET)))
+
+
 def resolve(pass_name: str, parameters: Mapping[str, Param], presets: Mapping[str, dict],
             settings: Mapping[str, object]) -> dict:
-    """Values of one pass: defaults, then its preset (``<pass>.preset`` or
-    ``preset``; ``medium`` when none), then explicit ``<pass>.<name>`` settings."""
-    preset_name = settings.get(f"{pass_name}.preset", settings.get("preset", "medium"))
+    """Values of one pass: defaults, then its preset (``preset_name``), then explicit
+    ``<pass>.<name>`` settings."""
+    preset = preset_name(pass_name, settings)
     values = {name: p.default for name, p in parameters.items()}
     if presets:
-        if preset_name not in presets:
-            raise GILayersError(f"{pass_name}: unknown preset {preset_name!r}; choose from {', '.join(presets)}")
-        values.update(presets[preset_name])
+        if preset not in presets:
+            raise GILayersError(f"{pass_name}: unknown preset {preset!r}; choose from {', '.join(presets)}")
+        values.update(presets[preset])
     for name, param in parameters.items():
         key = f"{pass_name}.{name}"
         if key in settings:
