@@ -129,9 +129,6 @@ def triangle_uvs(mesh) -> np.ndarray:
     return np.take(mesh.corner_uvs, mesh.triangles.reshape(-1), axis=0).reshape(-1, 3, 2)
 
 
-corner_uvs = triangle_uvs  # the name raytrace/instances.py imports it by
-
-
 def determinants(scene: SceneArrays) -> np.ndarray:
     """(I,) determinants of the instances' linear parts: negative for a mirrored one."""
     matrices = scene.instance_to_camera
