@@ -19,9 +19,10 @@ too once a build sees it again unchanged: a moving camera changes every view-spa
 vertex, so a grid over flattened triangles is built again every frame, while the
 object-space grid is built once for the rest of an animation, or for every later
 render of a scene being tweaked. Its rays pay an instance's entry (``grid.glsl``
-makes it once per ray for a top cell's only instance: about a fifth more ``ao_rt``
-time at 1080p, README), so a frame rendered once, as a farm's one-frame task is,
-stays flattened and pays nothing.
+makes it once per ray for a top cell's only instance; README, "Frames of an
+animation": 9 % more ``ao_rt`` time on a 720k-triangle rock at 1080p, while a dense
+model in a big hall traces 1.5x faster in its own grid), so a frame rendered once, as
+a farm's one-frame task is, stays flattened and pays nothing.
 
 Flattening stays where it is cheaper: a small mesh placed once, a large one mostly
 beyond what rays can reach (flattening keeps only the triangles there), or a mesh
@@ -50,10 +51,12 @@ INSTANCING_CHOICES = ("auto", "on", "off")
 # triangles, where the flattened build takes about 10 s and 250 MB of GPU memory.
 INSTANCING_MIN_TRIANGLES = 1 << 20
 # A mesh placed once with this many triangles keeps its grid in object space when seen
-# again: each later frame saves its build (about 4 us a triangle here) against rays
-# that pay an instance's entry, measured with scripts/bench_frames.py (README, "Frames
-# of an animation"): near this size the build costs what the entry adds to a 1080p
-# frame of ao_rt at medium (4 rays per pixel), and far less at smaller frames.
+# again: each later frame saves its build (about 4 us a triangle here, 3 s for the
+# 720k-triangle rock) against rays that pay an instance's entry (0.7 s for that rock's
+# 1080p frame of ao_rt at medium, scripts/bench_frames.py; README, "Frames of an
+# animation"). The entry grows with the pixels the mesh covers, the build with its
+# triangles: at 1080p a mesh filling the frame gains from about 180k triangles on (and
+# at this size loses at most 0.2 s a frame), at 320x240 from far fewer.
 OBJECT_SPACE_MIN_TRIANGLES = 1 << 17
 # ... and when this share of it lies where rays can reach: the rest of its grid is built
 # for nothing, where flattening would have left it out.
