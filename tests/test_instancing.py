@@ -196,7 +196,7 @@ def test_a_large_mesh_placed_once_is_kept_in_object_space_when_seen_again(monkey
 
     def frame(shift, sphere_scale=1.0, box=None, instancing="auto"):
         sphere = mesh_of("sphere", geodesic_sphere(0.5, 3, [0, 0, 0]) * sphere_scale)  # 512 triangles
-        floor = mesh_of("floor", [[[-4, -1, -8], [4, -1, 0], [4, -1, -8]]])
+        floor = mesh_of("floor", [[[-1, -1, -5], [1, -1, -3], [1, -1, -5]]])  # a floor of its size: not crowded
         matrices = np.array([np.eye(4), np.eye(4)])
         matrices[0, :3, 3] = [shift, 0, -4]
         scene = SceneArrays(CAMERA, [sphere, floor], np.array([0, 1]), matrices)
@@ -221,11 +221,30 @@ def test_a_large_mesh_placed_once_is_kept_in_object_space_when_seen_again(monkey
     assert clipped["instances"] == 0
 
 
+def test_a_dense_mesh_in_a_big_room_is_kept_in_object_space_at_once(monkeypatch):
+    # Flattened, the sphere's 2,048 triangles would share the one top cell of a grid
+    # sized by the 400-unit floor; beside a small floor it fills its share of the cells.
+    monkeypatch.setattr(instances_module, "OBJECT_SPACE_MIN_TRIANGLES", 512)
+
+    def first_frame(floor_half_width):
+        w = floor_half_width
+        sphere = mesh_of("sphere", geodesic_sphere(0.5, 4, [0, 0, 0]))
+        floor = mesh_of("floor", [[[-w, -1, -w], [w, -1, w], [w, -1, -w]], [[-w, -1, -w], [-w, -1, w], [w, -1, w]]])
+        matrices = np.array([np.eye(4), np.eye(4)])
+        matrices[:, :3, 3] = [0, 0, -4]
+        monkeypatch.setattr(instances_module, "MESH_GRIDS", MeshGridCache())  # never seen before
+        scene = SceneArrays(CAMERA, [sphere, floor], np.array([0, 1]), matrices)
+        return build_scene_grid(scene)[1].statistics()
+
+    assert first_frame(200.0)["instances"] == 1
+    assert first_frame(1.0)["instances"] == 0
+
+
 def test_a_mesh_kept_in_object_space_renders_as_flattened(monkeypatch):
-    # The same frame twice: the second keeps the large mesh in object space (its rays
-    # enter it as an instance, walking it to their end where it is a top cell's only
-    # instance), and its layers are the first's but for rays float32 sends the other
-    # way at an edge.
+    # A frame with every mesh flattened, and the same frame with the field and the large
+    # mesh in object space (its rays enter it as an instance, walking it to their end
+    # where it is a top cell's only instance): the same layers but for rays float32
+    # sends the other way at an edge.
     monkeypatch.setattr(instances_module, "MESH_GRIDS", MeshGridCache())
     monkeypatch.setattr(instances_module, "OBJECT_SPACE_MIN_TRIANGLES", 512)
     rng = np.random.default_rng(7)
@@ -241,11 +260,12 @@ def test_a_mesh_kept_in_object_space_renders_as_flattened(monkeypatch):
     scene = SceneArrays(camera, [*base.meshes, blob], np.append(base.instance_mesh, 3),
                         np.concatenate([base.instance_to_camera, [place]]), world_color=(0.6, 0.7, 0.8),
                         ao_distance=1.5)
-    settings = {"ao_rt.samples": 8, "ao_rt.denoise": "off", "grid.instancing": "on"}  # the field in object space
-    flat = render_layers(scene, ["ao_rt"], settings)
-    kept = render_layers(scene, ["ao_rt"], settings)
-    assert flat.report["scene"]["grid"]["instances"] == 32
-    assert kept.report["scene"]["grid"]["instances"] == 33 and kept.report["scene"]["grid"]["mesh_grids_built"] == 1
+    settings = {"ao_rt.samples": 8, "ao_rt.denoise": "off"}
+    flat = render_layers(scene, ["ao_rt"], {**settings, "grid.instancing": "off"})
+    render_layers(scene, ["ao_rt"], {**settings, "grid.instancing": "on"})  # the field in object space; the blob seen
+    kept = render_layers(scene, ["ao_rt"], {**settings, "grid.instancing": "on"})
+    assert flat.report["scene"]["grid"]["instances"] == 0
+    assert kept.report["scene"]["grid"]["instances"] == 33
     differ = np.abs(kept.layers["ao_rt"] - flat.layers["ao_rt"]).max(axis=-1) > 1e-4
     assert differ.mean() < 0.01, f"{differ.mean():.2%} of pixels differ"
 

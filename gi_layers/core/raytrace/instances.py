@@ -15,14 +15,16 @@ bake after a render, reuses it while the mesh's arrays are unchanged, and the re
 says how many grids were built and how many reused.
 
 A large mesh placed once (``OBJECT_SPACE_MIN_TRIANGLES``) is kept in object space
-too once a build sees it again unchanged: a moving camera changes every view-space
-vertex, so a grid over flattened triangles is built again every frame, while the
-object-space grid is built once for the rest of an animation, or for every later
-render of a scene being tweaked. Its rays pay an instance's entry (``grid.glsl``
-makes it once per ray for a top cell's only instance; README, "Frames of an
-animation": 9 % more ``ao_rt`` time on a 720k-triangle rock at 1080p, while a dense
-model in a big hall traces 1.5x faster in its own grid), so a frame rendered once, as
-a farm's one-frame task is, stays flattened and pays nothing.
+at once where flattening would crowd it into a few cells of the world grid (a dense
+model in a big room: ``CROWDED_TOP_CELL``), and otherwise once a build sees it again
+unchanged: a moving camera changes every view-space vertex, so a grid over flattened
+triangles is built again every frame, while the object-space grid is built once for
+the rest of an animation, or for every later render of a scene being tweaked. Its
+rays pay an instance's entry (``grid.glsl`` makes it once per ray for a top cell's
+only instance; README, "Frames of an animation": 9-15 % more ``ao_rt`` time on a
+720k-triangle rock at 1080p, while dense models in big rooms trace 1.3-1.5x faster in
+their own grids), so a frame rendered once, as a farm's one-frame task is, stays
+flattened and pays nothing.
 
 Flattening stays where it is cheaper: a small mesh placed once, a large one mostly
 beyond what rays can reach (flattening keeps only the triangles there), or a mesh
@@ -52,16 +54,23 @@ INSTANCING_CHOICES = ("auto", "on", "off")
 INSTANCING_MIN_TRIANGLES = 1 << 20
 # A mesh placed once with this many triangles keeps its grid in object space when seen
 # again: each later frame saves its build (about 4 us a triangle here, 3 s for the
-# 720k-triangle rock) against rays that pay an instance's entry (0.7 s for that rock's
-# 1080p frame of ao_rt at medium, scripts/bench_frames.py; README, "Frames of an
+# 720k-triangle rock) against rays that pay an instance's entry (0.7-1.1 s for that
+# rock's 1080p frame of ao_rt at medium, scripts/bench_frames.py; README, "Frames of an
 # animation"). The entry grows with the pixels the mesh covers, the build with its
-# triangles: at 1080p a mesh filling the frame gains from about 180k triangles on (and
-# at this size loses at most 0.2 s a frame), at 320x240 from far fewer.
+# triangles: at 1080p a mesh filling the frame gains from about 250k triangles on (and
+# at this size loses at most half a second a frame), at 320x240 from far fewer.
 OBJECT_SPACE_MIN_TRIANGLES = 1 << 17
 # ... and when this share of it lies where rays can reach: the rest of its grid is built
 # for nothing, where flattening would have left it out.
 OBJECT_SPACE_MIN_REACHABLE = 0.5
 REACH_SAMPLE = 4096  # vertices sampled to judge that share
+# ... and at once, on the first frame too, when flattened it would put this many times
+# the triangles a world top cell is sized for into each top cell it spans. Measured
+# (README, "Frames of an animation"; ao_rt at 1080p, its own grid against flattened):
+# a 1M-triangle Suzanne in a room corner at 29 times traces 1.4x faster, a 1M-triangle
+# bust in a hall at 42 times 1.3-1.5x faster, a scanned rock filling its scene at 14
+# times 9-15 % slower. Chosen between those three; no other scene was measured.
+CROWDED_TOP_CELL = 20
 INSTANCE_BYTES_GPU = 4 * 4 * INSTANCE_TEXELS + 4  # its record and a reference or more
 
 
@@ -169,15 +178,49 @@ def instanced_meshes(scene: SceneArrays, box, instancing: str) -> dict[int, np.n
     if instancing == "off":
         return {}
     dets = determinants(scene)
+    placements = [placed_instances(scene, index, dets, box) for index in range(len(scene.meshes))]
+    top_cell_volume = _top_cell_volume(scene, placements, box)
     chosen = {}
     for index, mesh in enumerate(scene.meshes):
-        placed = placed_instances(scene, index, dets, box)
+        placed = placements[index]
         if placed.size == 1:
-            if large_single(scene, index, placed, box) and MESH_GRIDS.seen_unchanged(mesh):
+            if large_single(scene, index, placed, box) and (
+                    MESH_GRIDS.seen_unchanged(mesh) or _crowds_top_cells(scene, index, placed, box, top_cell_volume)):
                 chosen[index] = placed
         elif placed.size and (instancing == "on" or placed.size * mesh.triangle_count >= INSTANCING_MIN_TRIANGLES):
             chosen[index] = placed
     return chosen
+
+
+def _clipped_boxes(scene: SceneArrays, mesh_index: int, placed: np.ndarray, box) -> np.ndarray:
+    boxes = instance_boxes(scene.meshes[mesh_index], scene.instance_to_camera[placed])
+    if box is not None:
+        boxes = np.stack([np.maximum(boxes[:, 0], box[0]), np.minimum(boxes[:, 1], box[1])], axis=1)
+    return boxes
+
+
+def _top_cell_volume(scene: SceneArrays, placements: list[np.ndarray], box) -> float:
+    """About the volume of a world top cell were every mesh flattened: the scene's box
+    (within ``box``) shared by ``grid.TOP_DENSITY`` cells per triangle, as ``grid.build``
+    sizes them."""
+    boxes = [_clipped_boxes(scene, i, p, box) for i, p in enumerate(placements) if p.size]
+    if not boxes:
+        return 0.0
+    every = np.concatenate(boxes)
+    extent = np.maximum(every[:, 1].max(axis=0) - every[:, 0].min(axis=0), 0.0)
+    triangles = sum(scene.meshes[i].triangle_count * p.size for i, p in enumerate(placements))
+    return float(np.prod(extent)) / max(1.0, triangles * grid_build.TOP_DENSITY)
+
+
+def _crowds_top_cells(scene: SceneArrays, mesh_index: int, placed: np.ndarray, box, top_cell_volume: float) -> bool:
+    """Whether the mesh, flattened, would pack more than ``CROWDED_TOP_CELL`` times the
+    triangles a top cell is sized for into each top cell its box spans: a dense model
+    in a big room, whose few top cells then hold leaf grids capped at
+    ``grid.MAX_LEAF_CELLS_PER_AXIS`` with hundreds of triangles a leaf. Its own grid
+    spreads them over top cells of their own size."""
+    extent = np.maximum(np.diff(_clipped_boxes(scene, mesh_index, placed, box), axis=1)[0, 0], 0.0)
+    cells = max(1.0, float(np.prod(extent)) / top_cell_volume) if top_cell_volume > 0 else 1.0
+    return scene.meshes[mesh_index].triangle_count / cells > CROWDED_TOP_CELL / grid_build.TOP_DENSITY
 
 
 def large_single(scene: SceneArrays, mesh_index: int, placed: np.ndarray, box) -> bool:
