@@ -31,6 +31,7 @@ if ROOT not in sys.path:
 
 from gi_layers.blender import scenes  # noqa: E402
 from gi_layers.blender.extract import extract  # noqa: E402
+from gi_layers.core.raytrace import instances  # noqa: E402
 from gi_layers.core.render import render_layers  # noqa: E402
 
 CAMERA_STEP = 0.05  # scene units the camera moves sideways between frames
@@ -81,6 +82,7 @@ def main(argv=None) -> None:
         start = scene.camera.location.x
         for mode in modes:
             scene.camera.location.x = start
+            instances.MESH_GRIDS = instances.MeshGridCache()  # a first frame is a first frame
             for frame in range(args.frames):
                 row = {"scene": name, "frame": frame, "instancing": mode,
                        **frame_row(extract(scene), layers, {"preset": args.preset, "grid.instancing": mode})}

@@ -225,6 +225,8 @@ def run_size(target, densities, modes, repeat, with_embree, embree_threads, scen
             for kind in ("primary", "ao"):
                 if kind == "ao" and ao is None:
                     ao = ao_rays(vertices, origins, directions, primary_hits.t, primary_hits.triangle, primary_hits.hit)
+                    if not primary_hits.hit.all():
+                        print("  (not every camera ray hits: the AO rays lose their pixels' places in the layout)")
                 o, d = (origins, directions) if kind == "primary" else ao
                 times, cpus = [], []
                 for _ in range(repeat):

@@ -130,6 +130,58 @@ def test_instanced_hits_are_the_flattened_hits(offset):
     np.testing.assert_array_equal(any_hits.hit[robust], near[1][robust] != NO_TRIANGLE)
 
 
+@pytest.mark.parametrize("any_hit", [False, True])
+def test_a_large_instance_walked_to_the_rays_end_gives_the_brute_force_hits(any_hit):
+    # A bumpy, concave shell spanning many top cells of a grid refined by a fine floor,
+    # with small spheres on it: its top cells list it alone (walked once to the ray's
+    # end, then skipped), with a sphere after it, or with the floor's triangles; rays
+    # leave and re-enter it, and meet floor triangles nearer than its far side.
+    rng = np.random.default_rng(11)
+    shell = geodesic_sphere(3.0, 4, [0, 0, 0])
+    shell = shell * (1 + 0.25 * np.sin(3 * shell[..., :1]) * np.cos(2 * shell[..., 2:]))
+    big, small = mesh_of("shell", shell), mesh_of("bead", geodesic_sphere(0.3, 2, [0, 0, 0]))
+    n = 24
+    xs, zs = np.meshgrid(np.linspace(-12, 12, n + 1), np.linspace(-24, 0, n + 1))
+    quads = [[[xs[i, j], -3.2, zs[i, j]], [xs[i + 1, j + 1], -3.2, zs[i + 1, j + 1]], [xs[i, j + 1], -3.2, zs[i, j + 1]],
+              [xs[i, j], -3.2, zs[i, j]], [xs[i + 1, j], -3.2, zs[i + 1, j]], [xs[i + 1, j + 1], -3.2, zs[i + 1, j + 1]]]
+             for i in range(n) for j in range(n)]
+    floor = mesh_of("floor", np.reshape(quads, (-1, 3, 3)))
+    centre = np.array([0.0, 0.0, -12.0])
+    shells = np.array([np.eye(4), np.eye(4)])
+    shells[0, :3, 3], shells[1, :3, 3] = centre, [60.0, 0.0, -12.0]  # a second copy, out of the way
+    on_shell = unit(rng.normal(size=(20, 3))) * 3.1 + centre
+    beads = np.tile(np.eye(4), (20, 1, 1))
+    beads[:, :3, 3] = on_shell
+    scene = SceneArrays(CAMERA, [big, small, floor], np.array([0, 0] + [1] * 20 + [2]),
+                        np.concatenate([shells, beads, [np.eye(4)]]))
+    world, instances = build_scene_grid(scene, density=4.0, instancing="on")
+    lists = world.references[world.references.size - int(world.large_count.sum()):]
+    assert np.count_nonzero(lists == INSTANCE_REFERENCE) > 20  # the near shell spans many top cells
+    m = 2000
+    o_camera = rng.normal(0, 0.05, (m, 3))
+    o_near = centre + rng.uniform(-4, 4, (m, 3))
+    o = np.concatenate([o_camera, o_near]).astype(np.float32)
+    d = np.concatenate([unit(centre + rng.uniform(-4, 4, (m, 3)) - o_camera), unit(rng.normal(size=(m, 3)))])
+    d = d.astype(np.float32)
+    tmax = 2.5 if any_hit else np.inf
+    with gl.current():
+        textures = GridTextures.upload(world, instances=instances)
+        try:
+            hits = trace_modes(textures, o, d, 0.0, tmax, any_hit=any_hit)
+        finally:
+            textures.release()
+    expected = brute_force(exact_corners(scene), o, d, 0.0, tmax)
+    if any_hit:
+        robust = expected[2]
+        np.testing.assert_array_equal(hits.hit[robust], expected[1][robust] != NO_TRIANGLE)
+        assert robust.mean() > 0.8 and 0.1 < hits.hit.mean() < 0.9  # hits and misses both exercised
+    else:
+        mapped = type(hits)(hits.t, as_flattened_index(hits, world, instances, scene), hits.uv, hits.instance)
+        assert_matches(mapped, expected, min_robust=0.8, label="large instance")
+        on_shell_hits = hits.hit & (hits.instance == 0)
+        assert on_shell_hits.mean() > 0.2 and (hits.hit & (hits.instance == NO_INSTANCE)).mean() > 0.05
+
+
 def test_memory_counts_each_mesh_once():
     rng = np.random.default_rng(1)
     sphere = mesh_of("sphere", geodesic_sphere(0.5, 4, [0, 0, 0]))  # 2,048 triangles
@@ -238,6 +290,17 @@ def test_a_dense_mesh_in_a_big_room_is_kept_in_object_space_at_once(monkeypatch)
 
     assert first_frame(200.0)["instances"] == 1
     assert first_frame(1.0)["instances"] == 0
+    # A flat mesh has a box of no volume: it spans one layer of top cells, not one cell.
+    n = 32
+    xs, zs = np.meshgrid(np.linspace(-1, 1, n + 1), np.linspace(-1, 1, n + 1))
+    tiles = [[[xs[i, j], -1, zs[i, j]], [xs[i + 1, j + 1], -1, zs[i + 1, j + 1]], [xs[i, j + 1], -1, zs[i, j + 1]],
+              [xs[i, j], -1, zs[i, j]], [xs[i + 1, j], -1, zs[i + 1, j]], [xs[i + 1, j + 1], -1, zs[i + 1, j + 1]]]
+             for i in range(n) for j in range(n)]
+    plane = mesh_of("plane", np.reshape(tiles, (-1, 3, 3)))  # 2,048 triangles
+    ceiling = mesh_of("ceiling", [[[-1, 1.5, -1], [1, 1.5, 1], [1, 1.5, -1]]])
+    monkeypatch.setattr(instances_module, "MESH_GRIDS", MeshGridCache())
+    room = SceneArrays(CAMERA, [plane, ceiling], np.array([0, 1]), np.array([np.eye(4), np.eye(4)]))
+    assert build_scene_grid(room)[1].statistics()["instances"] == 0
 
 
 def test_a_mesh_kept_in_object_space_renders_as_flattened(monkeypatch):

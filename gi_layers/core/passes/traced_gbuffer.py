@@ -33,11 +33,15 @@ TRACED_TRIANGLES_PER_PIXEL = 16
 
 def rasterised_instanced_triangles(frame: Frame) -> int:
     """Triangles the rasteriser would draw for the camera-visible copies of the meshes
-    the grid keeps once in object space."""
+    placed many times that the grid keeps once in object space. A large mesh placed
+    once, which the grid may keep in object space too, is drawn once either way: it
+    leaves the rasteriser its job."""
     scene = frame.scene
     kept = instanced_meshes(scene, None, GridPass.settings(frame).instancing)
     total = 0
     for index, placed in kept.items():
+        if placed.size < 2:
+            continue
         if scene.instance_visibility is not None:
             placed = placed[(scene.instance_visibility[placed] & VISIBLE_CAMERA) != 0]
         total += int(placed.size) * scene.meshes[index].triangle_count

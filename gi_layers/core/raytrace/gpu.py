@@ -217,8 +217,9 @@ def trace_rays(grid: GridTextures, origins, directions, tmin=0.0, tmax=np.inf,
                width: int = RAY_TEXTURE_WIDTH) -> Hits:
     """Trace rays ``origins + t * directions``, t in (tmin, tmax]; nearest hits (or any
     hit) among the objects with any of the ``visibility`` bits. Directions need not be
-    unit length: t is in their units. Rays of an image's pixels, row by row, trace as a
-    render's do when ``width`` is the image's (``rays.RAY_TEXTURE_WIDTH``)."""
+    unit length: t is in their units. ``width`` rays go to a row of the ray textures
+    (default ``rays.RAY_TEXTURE_WIDTH``): rays of an image's pixels, row by row, trace as
+    a render's do when it is the image's width."""
     with gl.current():  # current for this call (and restored after), also when called on its own
         return _trace_rays(grid, origins, directions, tmin, tmax, any_hit, mode, visibility, width)
 

@@ -24,7 +24,9 @@ rays pay an instance's entry (``grid.glsl`` makes it once per ray for a top cell
 only instance; README, "Frames of an animation": 9-15 % more ``ao_rt`` time on a
 720k-triangle rock at 1080p, while dense models in big rooms trace 1.3-1.5x faster in
 their own grids), so a frame rendered once, as a farm's one-frame task is, stays
-flattened and pays nothing.
+flattened and pays nothing. A render's grids then depend on what rendered before in
+the process (a second view layer of the same frame sees the mesh again), which the
+layers show only at float32 edges, as instanced and flattened copies differ there.
 
 Flattening stays where it is cheaper: a small mesh placed once, a large one mostly
 beyond what rays can reach (flattening keeps only the triangles there), or a mesh
@@ -68,8 +70,8 @@ REACH_SAMPLE = 4096  # vertices sampled to judge that share
 # the triangles a world top cell is sized for into each top cell it spans. Measured
 # (README, "Frames of an animation"; ao_rt at 1080p, its own grid against flattened):
 # a 1M-triangle Suzanne in a room corner at 29 times traces 1.4x faster, a 1M-triangle
-# bust in a hall at 42 times 1.3-1.5x faster, a scanned rock filling its scene at 14
-# times 9-15 % slower. Chosen between those three; no other scene was measured.
+# bust in a hall at 42 times 1.3-1.5x faster (two runs), a scanned rock filling its
+# scene at 14 times 9-15 % slower. Chosen between those three; no other was measured.
 CROWDED_TOP_CELL = 20
 INSTANCE_BYTES_GPU = 4 * 4 * INSTANCE_TEXELS + 4  # its record and a reference or more
 
@@ -137,7 +139,9 @@ class MeshGridCache:
     only the grids it used, so the cache never holds more than one scene's meshes.
 
     It also remembers the arrays of the large meshes placed once that the last build
-    flattened (``seen``), so the next build can tell one it sees again unchanged."""
+    flattened (``seen``), so the next build can tell one it sees again unchanged: they
+    stay alive until a build without them (about 90 bytes a triangle), as the kept
+    grids' arrays do."""
 
     def __init__(self):
         self._grids: dict[str, tuple] = {}
@@ -179,13 +183,16 @@ def instanced_meshes(scene: SceneArrays, box, instancing: str) -> dict[int, np.n
         return {}
     dets = determinants(scene)
     placements = [placed_instances(scene, index, dets, box) for index in range(len(scene.meshes))]
-    top_cell_volume = _top_cell_volume(scene, placements, box)
+    world = None  # the flattened world grid's top cells, estimated once a mesh may need them
     chosen = {}
     for index, mesh in enumerate(scene.meshes):
         placed = placements[index]
         if placed.size == 1:
-            if large_single(scene, index, placed, box) and (
-                    MESH_GRIDS.seen_unchanged(mesh) or _crowds_top_cells(scene, index, placed, box, top_cell_volume)):
+            if not large_single(scene, index, placed, box):
+                continue
+            if world is None:
+                world = _world_top_cells(scene, placements, box)
+            if MESH_GRIDS.seen_unchanged(mesh) or _crowds_top_cells(scene, index, placed, box, world):
                 chosen[index] = placed
         elif placed.size and (instancing == "on" or placed.size * mesh.triangle_count >= INSTANCING_MIN_TRIANGLES):
             chosen[index] = placed
@@ -199,27 +206,33 @@ def _clipped_boxes(scene: SceneArrays, mesh_index: int, placed: np.ndarray, box)
     return boxes
 
 
-def _top_cell_volume(scene: SceneArrays, placements: list[np.ndarray], box) -> float:
-    """About the volume of a world top cell were every mesh flattened: the scene's box
-    (within ``box``) shared by ``grid.TOP_DENSITY`` cells per triangle, as ``grid.build``
-    sizes them."""
+def _world_top_cells(scene: SceneArrays, placements: list[np.ndarray], box) -> tuple[np.ndarray, np.ndarray] | None:
+    """The world grid's top cell size and counts per axis were every mesh flattened, as
+    ``grid.build`` sizes them over the scene's box (within ``box``); None for no mesh.
+    Counting each instanced copy's triangles overstates what the world grid holds, so
+    its cells come out smaller and a mesh seems less crowded than it will be."""
     boxes = [_clipped_boxes(scene, i, p, box) for i, p in enumerate(placements) if p.size]
     if not boxes:
-        return 0.0
+        return None
     every = np.concatenate(boxes)
     extent = np.maximum(every[:, 1].max(axis=0) - every[:, 0].min(axis=0), 0.0)
     triangles = sum(scene.meshes[i].triangle_count * p.size for i, p in enumerate(placements))
-    return float(np.prod(extent)) / max(1.0, triangles * grid_build.TOP_DENSITY)
+    cell, dims = grid_build.resolutions(extent[None], [triangles], grid_build.TOP_DENSITY,
+                                        grid_build.MAX_CELLS_PER_AXIS)
+    return cell[0], dims[0]
 
 
-def _crowds_top_cells(scene: SceneArrays, mesh_index: int, placed: np.ndarray, box, top_cell_volume: float) -> bool:
+def _crowds_top_cells(scene: SceneArrays, mesh_index: int, placed: np.ndarray, box, world) -> bool:
     """Whether the mesh, flattened, would pack more than ``CROWDED_TOP_CELL`` times the
-    triangles a top cell is sized for into each top cell its box spans: a dense model
-    in a big room, whose few top cells then hold leaf grids capped at
-    ``grid.MAX_LEAF_CELLS_PER_AXIS`` with hundreds of triangles a leaf. Its own grid
-    spreads them over top cells of their own size."""
+    triangles a top cell is sized for into each top cell its box spans (a flat or thin
+    mesh spans one layer of them): a dense model in a big room, whose few top cells then
+    hold leaf grids capped at ``grid.MAX_LEAF_CELLS_PER_AXIS`` with hundreds of triangles
+    a leaf. Its own grid spreads them over top cells of their own size."""
+    if world is None:
+        return False
+    cell, dims = world
     extent = np.maximum(np.diff(_clipped_boxes(scene, mesh_index, placed, box), axis=1)[0, 0], 0.0)
-    cells = max(1.0, float(np.prod(extent)) / top_cell_volume) if top_cell_volume > 0 else 1.0
+    cells = float(np.prod(np.clip(np.ceil(extent / cell), 1, dims)))
     return scene.meshes[mesh_index].triangle_count / cells > CROWDED_TOP_CELL / grid_build.TOP_DENSITY
 
 
@@ -276,9 +289,11 @@ def build_scene_grid(scene: SceneArrays, box=None, density: float = grid_build.D
         instances = Instances(mesh_grids, mesh, to_view, placed.astype(np.int32), visibility.astype(np.uint32),
                               offsets.astype(np.float32), boxes, reused)
     MESH_GRIDS.keep_only(scene.meshes[i].name for i in kept)
-    dets = determinants(scene)
-    MESH_GRIDS.remember([] if instancing == "off" else
-                        (scene.meshes[i] for i in flat if large_single(scene, i, placed_instances(scene, i, dets, box), box)))
+    candidates = [] if instancing == "off" else [
+        i for i in flat if scene.meshes[i].triangle_count >= OBJECT_SPACE_MIN_TRIANGLES]  # the cheap test first
+    dets = determinants(scene) if candidates else None
+    MESH_GRIDS.remember(scene.meshes[i] for i in candidates
+                        if large_single(scene, i, placed_instances(scene, i, dets, box), box))
     world = grid_build.build(triangles, density, memory_limit_mb - used / 2**20, box, instances.boxes)
     _check_budget(used + world.statistics()["gpu_bytes"], memory_limit_mb, triangles.count + instances.unique_triangles)
     return world, instances

@@ -36,6 +36,8 @@ class Hits:
 def ray_textures(origins, directions, tmin, tmax, width: int = RAY_TEXTURE_WIDTH):
     """Rays as two RGBA32F textures, one texel per ray (origin, tmin) and (direction,
     tmax), ``width`` to a row; the extra texels of the last row are padding."""
+    if width < 1:
+        raise ValueError(f"rays go at least one to a row, not {width}")
     n = origins.shape[0]
     rows = max(1, -(-n // width))
     size = (min(max(n, 1), width), rows)

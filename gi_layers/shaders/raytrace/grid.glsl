@@ -373,13 +373,15 @@ float instance_walk_start(GridRay g, vec3 d) {
 // same; the later cells listing it then skip it (grid_walked_instance).
 bool intersect_large_list(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, uint first, uint count, GridRay g,
                           float tmax, inout float best_t, inout uint best_tri, inout vec2 best_uv) {
-    float from = -GRID_INFINITY;  // set at the first instance: most lists hold triangles alone
+    float from = -GRID_INFINITY;  // set at the first instance walked: most lists hold triangles alone
+    bool earlier = false;  // an instance came before in this list
     for (uint k = first; k < first + count; k++) {
         uint ref = reference(k);
         if ((ref & INSTANCE_REFERENCE) != 0u) {
             uint instance = ref & ~INSTANCE_REFERENCE;
+            bool only = !earlier && k == first + count - 1;  // instances come last in a list
+            earlier = true;
             if (instance == grid_walked_instance) continue;
-            bool only = from == -GRID_INFINITY && k == first + count - 1;  // instances come last in a list
             if (from == -GRID_INFINITY) from = instance_walk_start(g, d);
             if (only && instance < GRID_WALKED_LIMIT) grid_walked_instance = instance;
             if (trace_instance(instance, o, d, tmin, from, instance == grid_walked_instance ? g.t_end : tmax, any_hit,
