@@ -21,8 +21,8 @@ unchanged: a moving camera changes every view-space vertex, so a grid over flatt
 triangles is built again every frame, while the object-space grid is built once for
 the rest of an animation, or for every later render of a scene being tweaked. Its
 rays pay an instance's entry (``grid.glsl`` makes it once per ray for a top cell's
-only instance; README, "Frames of an animation": 9-15 % more ``ao_rt`` time on a
-720k-triangle rock at 1080p, while dense models in big rooms trace 1.3-1.5x faster in
+only instance; README, "Frames of an animation": up to 15 % more ``ao_rt`` time on a
+720k-triangle rock at 1080p, while dense models in big rooms trace 1.3-1.6x faster in
 their own grids), so a frame rendered once, as a farm's one-frame task is, stays
 flattened and pays nothing. A render's grids then depend on what rendered before in
 the process (a second view layer of the same frame sees the mesh again), which the
@@ -70,8 +70,8 @@ REACH_SAMPLE = 4096  # vertices sampled to judge that share
 # the triangles a world top cell is sized for into each top cell it spans. Measured
 # (README, "Frames of an animation"; ao_rt at 1080p, its own grid against flattened):
 # a 1M-triangle Suzanne in a room corner at 29 times traces 1.4x faster, a 1M-triangle
-# bust in a hall at 42 times 1.3-1.5x faster (two runs), a scanned rock filling its
-# scene at 14 times 9-15 % slower. Chosen between those three; no other was measured.
+# bust in a hall at 42 times 1.3-1.6x faster (two runs), a scanned rock filling its
+# scene at 14 times up to 15 % slower. Chosen between those three; no other was measured.
 CROWDED_TOP_CELL = 20
 INSTANCE_BYTES_GPU = 4 * 4 * INSTANCE_TEXELS + 4  # its record and a reference or more
 
