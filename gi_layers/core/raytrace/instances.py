@@ -177,26 +177,33 @@ MESH_GRIDS = MeshGridCache()
 
 def instanced_meshes(scene: SceneArrays, box, instancing: str) -> dict[int, np.ndarray]:
     """The meshes to keep in object space, each with the instances the tracer needs."""
+    return _choose(scene, box, instancing)[0]
+
+
+def _choose(scene: SceneArrays, box, instancing: str) -> tuple[dict[int, np.ndarray], list[int]]:
+    """``instanced_meshes``, and the large meshes placed once it weighed (``large_single``),
+    kept or not: those a build flattens it remembers for the next."""
     if instancing not in INSTANCING_CHOICES:
         raise ValueError(f"instancing must be one of {', '.join(INSTANCING_CHOICES)}, got {instancing!r}")
     if instancing == "off":
-        return {}
+        return {}, []
     dets = determinants(scene)
     placements = [placed_instances(scene, index, dets, box) for index in range(len(scene.meshes))]
     world = None  # the flattened world grid's top cells, estimated once a mesh may need them
-    chosen = {}
+    chosen, singles = {}, []
     for index, mesh in enumerate(scene.meshes):
         placed = placements[index]
         if placed.size == 1:
             if not large_single(scene, index, placed, box):
                 continue
+            singles.append(index)
             if world is None:
                 world = _world_top_cells(scene, placements, box)
             if MESH_GRIDS.seen_unchanged(mesh) or _crowds_top_cells(scene, index, placed, box, world):
                 chosen[index] = placed
         elif placed.size and (instancing == "on" or placed.size * mesh.triangle_count >= INSTANCING_MIN_TRIANGLES):
             chosen[index] = placed
-    return chosen
+    return chosen, singles
 
 
 def _clipped_boxes(scene: SceneArrays, mesh_index: int, placed: np.ndarray, box) -> np.ndarray:
@@ -263,7 +270,7 @@ def build_scene_grid(scene: SceneArrays, box=None, density: float = grid_build.D
                      instancing: str = "auto") -> tuple[grid_build.Grid, Instances]:
     """The world grid (flattened triangles and instance references) over what rays can
     reach (``box``), and the instanced meshes' object-space grids."""
-    kept = instanced_meshes(scene, box, instancing)
+    kept, singles = _choose(scene, box, instancing)
     flat = [i for i in range(len(scene.meshes)) if i not in kept]
     triangles = flatten(scene, box, flat)
     instances = Instances.none()
@@ -289,11 +296,7 @@ def build_scene_grid(scene: SceneArrays, box=None, density: float = grid_build.D
         instances = Instances(mesh_grids, mesh, to_view, placed.astype(np.int32), visibility.astype(np.uint32),
                               offsets.astype(np.float32), boxes, reused)
     MESH_GRIDS.keep_only(scene.meshes[i].name for i in kept)
-    candidates = [] if instancing == "off" else [
-        i for i in flat if scene.meshes[i].triangle_count >= OBJECT_SPACE_MIN_TRIANGLES]  # the cheap test first
-    dets = determinants(scene) if candidates else None
-    MESH_GRIDS.remember(scene.meshes[i] for i in candidates
-                        if large_single(scene, i, placed_instances(scene, i, dets, box), box))
+    MESH_GRIDS.remember(scene.meshes[i] for i in singles if i not in kept)
     world = grid_build.build(triangles, density, memory_limit_mb - used / 2**20, box, instances.boxes)
     _check_budget(used + world.statistics()["gpu_bytes"], memory_limit_mb, triangles.count + instances.unique_triangles)
     return world, instances

@@ -383,8 +383,9 @@ bool intersect_large_list(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, 
             earlier = true;
             if (instance == grid_walked_instance) continue;
             if (from == -GRID_INFINITY) from = instance_walk_start(g, d);
-            if (only && instance < GRID_WALKED_LIMIT) grid_walked_instance = instance;
-            if (trace_instance(instance, o, d, tmin, from, instance == grid_walked_instance ? g.t_end : tmax, any_hit,
+            bool to_end = only && instance < GRID_WALKED_LIMIT;
+            if (to_end) grid_walked_instance = instance;
+            if (trace_instance(instance, o, d, tmin, from, to_end ? g.t_end : tmax, any_hit,
                                best_t, best_tri, best_uv) && any_hit) return true;
             continue;
         }
