@@ -2,14 +2,17 @@
 
     source scripts/lib/env.sh && ensure_venv 5.3 && $VENV/bin/python scripts/bench_gi.py \
         [--resolution 480x270] [--reference-samples 1024] [--samples 1,2,4,8,16,32,64] \
-        [--denoised-samples 1,2,4,8,16] [--scenes cornell,emitter_room,court] [--out build/bench/gi.json]
+        [--denoised-samples 1,2,4,8,16] [--screen-space low,medium,high,ultra]
+        [--scenes cornell,emitter_room,court] [--out build/bench/gi.json]
 
 Per scene (``gilayers_dev/gi_scenes.py``): Cycles at ``--reference-samples``, as two
 renders of half the samples with different seeds, is the reference (their mean); the
 mean absolute difference of the halves, halved, is the reference's own noise in the
 MAE it gives (reported, not subtracted). Then, at each of ``--samples``: Cycles' raw
 passes and GI Layers' raw ``diffuse`` pass, and GI Layers with the fast denoiser at
-``--denoised-samples``. Each row is the MAE of Diffuse Indirect (mean over the RGB
+``--denoised-samples``, and the screen-space bounce (``diffuse_indirect_ss``) at each
+preset of ``--screen-space``, against the same reference: one bounce from what the
+screen holds, so its error includes what it leaves out by design. Each row is the MAE of Diffuse Indirect (mean over the RGB
 channels and the pixels both renderers cover) and its bias against the reference, and
 the frame's wall time: Cycles' render operator, GI Layers' ``render_layers`` after the
 extraction (both warm: shaders compiled, Cycles' kernels loaded, by a first render
@@ -60,6 +63,14 @@ def ours(arrays, samples: int, denoise: str, seed: int) -> tuple[dict, float]:
     return result.layers, time.perf_counter() - started
 
 
+def ours_screen_space(arrays, preset: str, seed: int) -> tuple[dict, float]:
+    from gi_layers.core.render import render_layers
+
+    started = time.perf_counter()
+    result = render_layers(arrays, ["diffuse_indirect_ss", "depth"], {"diffuse_ss.preset": preset, "diffuse_ss.seed": seed})
+    return {"diffuse_indirect": result.layers["diffuse_indirect_ss"]}, time.perf_counter() - started
+
+
 def cycles(scene, samples: int, seed: int) -> tuple[dict, float]:
     from gi_layers.blender import reference
 
@@ -82,24 +93,31 @@ def bench_scene(name: str, args, rows: list) -> dict:
     reference = {p: (a[p] + b[p]) / 2 for p in PASSES}
     warm, _ = ours(arrays, 1, "off", 0)
     ours(arrays, 1, "fast", 0)
+    if args.screen_space:
+        ours_screen_space(arrays, args.screen_space[0], 0)
     mask = (warm["depth"][..., 0] < 1e9)[..., None].repeat(3, axis=-1)
     noise = {p: float(np.abs(a[p] - b[p])[mask].mean() / 2) for p in PASSES}
     info = {"scene": name, "reference_samples": 2 * half, "reference_seconds": 2 * seconds,
             "reference_noise_mae": noise, "pixels": int(mask[..., 0].sum())}
-    for method, counts in (("cycles", args.samples), ("ours", args.samples), ("ours + fast", args.denoised_samples)):
-        for samples in counts:
-            if method == "cycles":
-                image, seconds = cycles(scene, samples, 7)
-            else:
-                image, seconds = ours(arrays, samples, "fast" if method == "ours + fast" else "off", 7)
-            row = {"scene": name, "method": method, "point": f"{samples} spp", "samples": samples, "frame_s": seconds}
-            for p in PASSES:
+    points = [("cycles", n) for n in args.samples] + [("ours", n) for n in args.samples] \
+        + [("ours + fast", n) for n in args.denoised_samples] + [("ours SS", preset) for preset in args.screen_space]
+    for method, point in points:
+        if method == "cycles":
+            image, seconds = cycles(scene, point, 7)
+        elif method == "ours SS":
+            image, seconds = ours_screen_space(arrays, point, 7)
+        else:
+            image, seconds = ours(arrays, point, "fast" if method == "ours + fast" else "off", 7)
+        row = {"scene": name, "method": method, "point": point if method == "ours SS" else f"{point} spp",
+               "frame_s": seconds, **({} if method == "ours SS" else {"samples": point})}
+        for p in PASSES:
+            if p in image:
                 mae, bias = errors(image[p], reference[p], mask)
                 row[f"{p}_mae"], row[f"{p}_bias"] = mae, bias
-            row["mae"] = row["diffuse_indirect_mae"]
-            rows.append(row)
-            print(f"  {method:12s} {samples:4d} spp  indirect MAE {row['mae']:.4f} bias {row['diffuse_indirect_bias']:+.4f}"
-                  f"  {seconds:7.2f} s", flush=True)
+        row["mae"] = row["diffuse_indirect_mae"]
+        rows.append(row)
+        print(f"  {method:12s} {row['point']:>8s}  indirect MAE {row['mae']:.4f} bias {row['diffuse_indirect_bias']:+.4f}"
+              f"  {seconds:7.2f} s", flush=True)
     return info
 
 
@@ -124,12 +142,15 @@ def main() -> int:
     parser.add_argument("--reference-samples", type=int, default=1024)
     parser.add_argument("--samples", default="1,2,4,8,16,32,64")
     parser.add_argument("--denoised-samples", default="1,2,4,8,16")
+    parser.add_argument("--screen-space", default="low,medium,high,ultra",
+                        help="presets of the screen-space bounce to measure (empty: none)")
     parser.add_argument("--scenes", default=",".join(SCENES))
     parser.add_argument("--out", default=str(ROOT / "build" / "bench" / "gi.json"))
     args = parser.parse_args()
     try:
         args.resolution = tuple(int(v) for v in args.resolution.lower().split("x"))
         args.samples, args.denoised_samples = _ints(args.samples), _ints(args.denoised_samples)
+        args.screen_space = [p for p in args.screen_space.split(",") if p]
     except ValueError:
         parser.error("--resolution is WxH and sample lists are comma-separated integers")
     unknown = [s for s in args.scenes.split(",") if s not in SCENES]

@@ -246,8 +246,8 @@ TWIN_CASES = ["clip_1e-6_to_1e6", "clip_1e-3_to_1e6", "offset_1e5", "unit_1e-3",
 # The same with lights and a non-black world, for the layers that shade with them (the
 # 170 degree frame is left out for its cost, one pixel for having no neighbourhood).
 LIT_CASES = ["lit_" + name for name in TWIN_CASES if name not in ("fov_170", "resolution_1x1")]
-LIT_LAYERS = ("shadow_rt", "reflection_rt", "diffuse_direct", "diffuse_indirect", "gi")
-LIT_SPREAD = {"diffuse_indirect": 0.2}  # the lit frame's 1st to 99th percentile span it must reach (else 0.35)
+LIT_LAYERS = ("shadow_rt", "reflection_rt", "diffuse_direct", "diffuse_indirect", "gi", "diffuse_indirect_ss")
+LIT_SPREAD = {"diffuse_indirect": 0.2, "diffuse_indirect_ss": 0.05}  # the lit frame's 1st to 99th percentile span it must reach (else 0.35)
 
 
 # -- rendering and comparing --------------------------------------------------------------
@@ -354,8 +354,10 @@ def test_a_lit_stressed_scene_renders_like_its_lit_twin(layer, name):
     the diffuse light vary over the frame, on both sides, and must vary alike. The 1st
     to 99th percentile of the compared pixels span 0.7 to 0.8 of the shadow fraction,
     0.65 to 0.9 of each reflected colour channel (the world, the lit floor and its
-    shadows), 1.6 of the direct, 0.3 to 0.37 of the indirect and 1.1 of the diffuse
-    light x colour: demanding 0.35 (0.2 of the indirect), neither case can fall back to
+    shadows), 1.6 of the direct, 0.3 to 0.37 of the indirect, 0.09 to 0.26 of its
+    screen-space bounce (least with the camera inside geometry, where the screen holds
+    less) and 1.1 of the diffuse light x colour: demanding 0.35 (0.2 of the indirect,
+    0.05 of the screen-space bounce), neither case can fall back to
     the unlit one's constant image unnoticed."""
     required = LIT_SPREAD.get(layer, 0.35)
     for image in rendered(name):

@@ -142,7 +142,7 @@ def _settings_class():
     for name in extra_layers():
         spec = graph.layer_specs[name]
         annotations[f"layer_{name}"] = bpy.props.BoolProperty(
-            name=" ".join(w.upper() if w in ("rt", "ao", "gi") else w.title() for w in name.split("_")),
+            name=" ".join(w.upper() if w in ("rt", "ao", "gi", "ss") else w.title() for w in name.split("_")),
             description=spec.description, default=False)
     return type("GILayersSettings", (bpy.types.PropertyGroup,), {"__annotations__": annotations,
                                                                  "__doc__": "GI Layers settings of a view layer"})

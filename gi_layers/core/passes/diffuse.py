@@ -23,6 +23,8 @@ from an Image Texture on a UV map, which is sampled at every hit
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .. import denoise
@@ -85,47 +87,17 @@ class DiffusePass(Pass):
     def run(self, frame: Frame) -> None:
         settings = self.settings(frame)
         scene = frame.scene
-        camera = scene.camera
-        grid = frame.resources["grid"]
-        size = frame.resources["gbuffer"].size
         paths = scene.light_paths
-        used, emitters, world_lit = shining(scene.lights), scene_emitters(scene), world_emits(scene)
-        # Nothing emits (no light, no emitter diffuse rays see, a black world): every
-        # light pass is 0; only the camera rays run, for the colour.
-        lit = used.count > 0 or emitters.count > 0 or world_lit
-        bounces = paths.diffuse_vertices if lit else -1
-        samples = settings.samples if lit else 1
-        with GLObjects() as scratch:
-            shading_rows = instance_shading(scene)
-            shading_rows[:emitters.area_density.size, 1, 3] = emitters.area_density  # emitters.glsl's p_A
-            shading = shading_atlas(frame).texture_for(scene, shading_rows)
-            lights, light_uniforms = light_gpu.light_texture(used)
-            scratch.own(lights)
-            emitter_rows, emitter_uniforms = emitter_texture(emitters)
-            scratch.own(emitter_rows)
-            world, world_uniforms = world_textures(scene, scratch)
-            sums = accumulate(
-                "raytrace/diffuse.frag", size, samples, settings.batch,
-                {**grid.textures(), "u_instance_shading": shading, "u_lights": lights, "u_emitters": emitter_rows,
-                 **world},
-                {**grid.uniforms(), **camera_uniforms(frame, size), **light_uniforms, **emitter_uniforms,
-                 **world_uniforms, "u_clip": (float(camera.clip_start), float(camera.clip_end)), "u_bounces": bounces,
-                 "u_clamp_direct": float(paths.clamp_direct), "u_clamp_indirect": float(paths.clamp_indirect),
-                 "u_roulette_from": paths.roulette_from,
-                 "u_seed": settings.seed & 0xFFFFFFFF},
-                outputs=3,
-            )
-        counted = sums[..., 3:4]
-        mean = lambda rgb: np.divide(rgb, counted, out=np.zeros_like(rgb), where=counted > 0).astype(np.float32)
-        colour = sums[..., 8:11]
+        traced = trace_paths(frame, settings.samples, settings.batch, settings.seed, paths.diffuse_vertices)
+        colour = traced.colour()
         # Direct light has edges the guides do not hold (a light's cast shadow on a flat
         # floor): it stops at luminance on every level. Indirect light is smooth, and its
         # samples heavy-tailed: a luminance stop on the first levels would reject the
         # rare bright paths and darken it (measured at 1 path: -0.068 of a 0.51 mean with
         # a stop on every level, -0.008 without one on the first two).
-        direct = denoised(frame, "diffuse_direct", settings, mean(sums[..., 0:3]), (0.0, np.inf),
+        direct = denoised(frame, "diffuse_direct", settings, traced.direct(), (0.0, np.inf),
                           denoise.IMAGE_LUMINANCE_STOPS)
-        indirect = denoised(frame, "diffuse_indirect", settings, mean(sums[..., 4:7]), (0.0, np.inf),
+        indirect = denoised(frame, "diffuse_indirect", settings, traced.indirect(), (0.0, np.inf),
                             denoise.LUMINANCE_STOPS)
         layers = {"diffuse_direct": direct, "diffuse_indirect": indirect, "diffuse_color": colour,
                   "gi": (direct + indirect) * colour}
@@ -133,15 +105,84 @@ class DiffusePass(Pass):
             frame.resources[name] = place_in_output(frame, image[::-1].astype(np.float32), 0.0)
         frame.notes["diffuse"] = {
             "diffuse_bounces": paths.diffuse_vertices, "clamp_direct": paths.clamp_direct,
-            "clamp_indirect": paths.clamp_indirect, "lights": used.count,
-            **({"lights_skipped": {"no power": sorted(set(scene.lights.names) - set(used.names))}}
-               if used.count < scene.lights.count else {}),
-            "emitters": {"objects": emitters.objects, "triangles": emitters.count},
-            "world": world_note(scene, world_lit),
-            **({"base_color_images": images_note(scene)} if scene.images else {}),
-            **({} if lit else {"skipped": "nothing emits light (no lights, a black world, no emitters): "
-                               "direct and indirect are 0, no paths traced"}),
-        }
+            "clamp_indirect": paths.clamp_indirect, **sources_note(scene, traced)}
+
+
+@dataclass(frozen=True)
+class TracedPaths:
+    """One run of ``raytrace/diffuse.frag``: per-pixel sums in GL row order (direct.rgb
+    and the paths counted, indirect.rgb, the first hit's colour), and what lit them."""
+
+    sums: np.ndarray
+    lights: object
+    emitters: object
+    world_lit: bool
+    lit: bool
+
+    def _mean(self, rgb: np.ndarray) -> np.ndarray:
+        counted = self.sums[..., 3:4]
+        return np.divide(rgb, counted, out=np.zeros_like(rgb), where=counted > 0).astype(np.float32)
+
+    def direct(self) -> np.ndarray:
+        return self._mean(self.sums[..., 0:3])
+
+    def indirect(self) -> np.ndarray:
+        return self._mean(self.sums[..., 4:7])
+
+    def colour(self) -> np.ndarray:
+        return self.sums[..., 8:11]
+
+
+def trace_paths(frame: Frame, samples: int, batch: int, seed: int, bounces: int) -> TracedPaths:
+    """``samples`` paths per pixel of the frame's G-buffer with ``bounces`` diffuse
+    vertices after the first hit (0: direct light only), with the scene's clamps and
+    roulette. When nothing emits (no light, no emitter diffuse rays see, a black world)
+    every light pass is 0: only the camera rays run, for the colour."""
+    scene = frame.scene
+    camera = scene.camera
+    grid = frame.resources["grid"]
+    size = frame.resources["gbuffer"].size
+    paths = scene.light_paths
+    used, emitters, world_lit = shining(scene.lights), scene_emitters(scene), world_emits(scene)
+    lit = used.count > 0 or emitters.count > 0 or world_lit
+    with GLObjects() as scratch:
+        shading_rows = instance_shading(scene)
+        shading_rows[:emitters.area_density.size, 1, 3] = emitters.area_density  # emitters.glsl's p_A
+        shading = shading_atlas(frame).texture_for(scene, shading_rows)
+        lights, light_uniforms = light_gpu.light_texture(used)
+        scratch.own(lights)
+        emitter_rows, emitter_uniforms = emitter_texture(emitters)
+        scratch.own(emitter_rows)
+        world, world_uniforms = world_textures(scene, scratch)
+        sums = accumulate(
+            "raytrace/diffuse.frag", size, samples if lit else 1, batch,
+            {**grid.textures(), "u_instance_shading": shading, "u_lights": lights, "u_emitters": emitter_rows,
+             **world},
+            {**grid.uniforms(), **camera_uniforms(frame, size), **light_uniforms, **emitter_uniforms,
+             **world_uniforms, "u_clip": (float(camera.clip_start), float(camera.clip_end)),
+             "u_bounces": bounces if lit else -1,
+             "u_clamp_direct": float(paths.clamp_direct), "u_clamp_indirect": float(paths.clamp_indirect),
+             "u_roulette_from": paths.roulette_from,
+             "u_seed": seed & 0xFFFFFFFF},
+            outputs=3,
+        )
+    return TracedPaths(sums, used, emitters, world_lit, lit)
+
+
+def sources_note(scene, traced: TracedPaths) -> dict:
+    """What the report says of the light the paths found: lights used and left out,
+    emitters, the world, image-textured colours, and whether anything emits at all."""
+    used, emitters = traced.lights, traced.emitters
+    return {
+        "lights": used.count,
+        **({"lights_skipped": {"no power": sorted(set(scene.lights.names) - set(used.names))}}
+           if used.count < scene.lights.count else {}),
+        "emitters": {"objects": emitters.objects, "triangles": emitters.count},
+        "world": world_note(scene, traced.world_lit),
+        **({"base_color_images": images_note(scene)} if scene.images else {}),
+        **({} if traced.lit else {"skipped": "nothing emits light (no lights, a black world, no emitters): "
+                                  "direct and indirect are 0, no paths traced"}),
+    }
 
 
 def world_note(scene, world_lit: bool) -> str | list:

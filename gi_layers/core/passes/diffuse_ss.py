@@ -1,0 +1,126 @@
+"""``diffuse_indirect_ss``: indirect diffuse light gathered in screen space, the fast
+tier beside the path-traced ``diffuse_indirect``.
+
+What it is: Cycles' Diffuse Indirect (colour-free) with only the surfaces on screen as
+senders. The light each visible surface reflects comes from the path tracer's first
+hit with no bounces (its direct light, shadows included, times its colour: the same
+estimator as ``diffuse_direct``, a few paths per pixel); one gather over the
+hemisphere walks GTAO's slices through the depth pyramid with a visibility bitmask
+(``gi/indirect_ss.frag``) and gives the first bounce. Each further bounce, up to the
+scene's diffuse bounces (``bounces`` at most), gathers again what the screen's
+surfaces send with the last gather's light added, so gather k holds k bounces, as a
+path of k bounces would. The noise of both is removed by the fast denoiser.
+
+Where it breaks, by construction (the report says so): light from surfaces off
+screen, behind the camera or hidden behind others is missing at every bounce, so the
+layer is darker than ``diffuse_indirect`` wherever those matter (a camera inside a
+room sees almost nothing of what lights it); what lies behind a depth sample is taken
+as a slab ``thickness`` deep. ``scripts/bench_gi.py`` puts it on the same error-vs-time
+table as the path tracer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import denoise, gl
+from ..gl_objects import GLObjects
+from ..graph import Frame, LayerSpec, Pass
+from ..params import Param
+from ..readback import place_in_output, texture_rows
+from .ao_common import camera_uniforms
+from .diffuse import RGB, sources_note, trace_paths
+from .gtao_depth import depth_mips
+from .raytrace import RAY_REACH, RAY_SEED, denoised, visible_box
+
+LAYER = LayerSpec("diffuse_indirect_ss", "Diffuse Indirect SS", RGB,
+                  "indirect diffuse light gathered from the surfaces on screen (screen space), colour-free like "
+                  "Diffuse Indirect; misses what the screen does not hold; 0 for background")
+MISSES = "light from surfaces off screen, behind the camera or hidden behind others, at every bounce"
+
+
+@dataclass(frozen=True)
+class ScreenSpaceGISettings(denoise.DenoiseSettings):
+    slices: int
+    steps: int
+    radius: float
+    thickness: float
+    direct_samples: int
+    bounces: int
+    batch: int
+    seed: int
+
+
+class DiffuseSSPass(Pass):
+    name = "diffuse_ss"
+    needs = ("grid", "surfaces", "gbuffer")
+    makes = (LAYER.name,)
+    layers = (LAYER,)
+    parameters = {
+        "slices": Param(4, 1, 32, "slices through the view vector per pixel (each searched both ways)"),
+        "steps": Param(8, 1, 64, "depth samples per slice side"),
+        "radius": Param(1.0, 1e-3, 100.0, "how far surfaces send light, as a fraction of the diagonal of the box "
+                        "of visible points"),
+        "thickness": Param(0.1, 0.0, 100.0, "each depth sample hides what lies this far behind it, as a fraction "
+                           "of the radius"),
+        "direct_samples": Param(1, 1, 65536, "paths per pixel of the direct light the surfaces send"),
+        "bounces": Param(4, 1, 64, "at most this many bounces (the scene's diffuse bounces, if fewer), each one "
+                         "more gather of the last one's light"),
+        "batch": Param(4, 1, 256, "paths per pixel per draw (long draws can trip GPU watchdogs)"),
+        "seed": RAY_SEED,
+        **denoise.DENOISE_PARAMETERS,
+    }
+    Settings = ScreenSpaceGISettings
+    presets = {
+        "low": {"slices": 2, "steps": 6, "denoise": "fast"},
+        "medium": {"slices": 4, "steps": 8, "denoise": "fast"},
+        "high": {"slices": 8, "steps": 12, "direct_samples": 4, "denoise": "fast"},
+        "ultra": {"slices": 16, "steps": 16, "direct_samples": 16, "denoise": "fast"},
+    }
+
+    def run(self, frame: Frame) -> None:
+        settings = self.settings(frame)
+        scene = frame.scene
+        gbuffer = frame.resources["gbuffer"]
+        visible = visible_box(frame)
+        traced = trace_paths(frame, settings.direct_samples, settings.batch, settings.seed, 0)
+        notes = frame.notes["diffuse_ss"] = {"misses": MISSES, **sources_note(scene, traced)}
+        bounces = min(scene.light_paths.diffuse_vertices, settings.bounces)
+        direct, colour = traced.direct(), traced.colour()
+        gathered = np.zeros_like(direct)
+        if visible is not None and traced.lit and bounces > 0:
+            radius = settings.radius * float(np.linalg.norm(visible[1] - visible[0]))
+            notes.update(radius=radius, bounces=bounces)
+            mips = depth_mips(frame, gbuffer, radius)
+            for _ in range(bounces):  # each gather carries the last one's light a bounce further
+                gathered = self.gather(frame, settings, mips, radius, (direct + gathered) * colour)
+        indirect = denoised(frame, LAYER.name, settings, gathered, (0.0, np.inf), denoise.LUMINANCE_STOPS)
+        frame.resources[LAYER.name] = place_in_output(frame, indirect[::-1].astype(np.float32), 0.0)
+
+    @staticmethod
+    def gather(frame: Frame, settings: ScreenSpaceGISettings, mips, radius: float, sent: np.ndarray) -> np.ndarray:
+        """One bounce (``gi/indirect_ss.frag``) of the light ``sent`` by each pixel's
+        surface ((H, W, 3), GL row order), colour-free at the receiver. The senders'
+        light is read as each texel's own at the level a sample reads (nearest, so it is
+        never blended across a silhouette with a neighbour's)."""
+        gbuffer = frame.resources["gbuffer"]
+        rgba = np.concatenate([sent, np.ones((*sent.shape[:2], 1), np.float32)], axis=-1)
+        ctx = gl.context()
+        with GLObjects() as scratch:
+            light = scratch.own(ctx.texture(gbuffer.size, 4, np.ascontiguousarray(rgba, np.float32).tobytes(),
+                                            dtype="f4"))
+            light.build_mipmaps()
+            light.filter = (ctx.NEAREST_MIPMAP_NEAREST, ctx.NEAREST)
+            light.repeat_x = light.repeat_y = False
+            target = scratch.target(gbuffer.size, 4)
+            gl.fullscreen("gi/indirect_ss.frag", target.fbo,
+                          {"u_depth_mips": mips.texture, "u_depth": gbuffer.depth, "u_normal": gbuffer.normal,
+                           "u_radiance": light},
+                          {**camera_uniforms(frame, gbuffer.size), **mips.uniforms(), "u_radius": radius,
+                           "u_slices": settings.slices, "u_steps": settings.steps, "u_thickness": settings.thickness,
+                           "u_seed": settings.seed & 0xFFFFFFFF})
+            return np.ascontiguousarray(texture_rows(target.texture, 4)[..., :3])
+
+RAY_REACH[LAYER.name] = RAY_REACH["diffuse_indirect"]
