@@ -102,18 +102,11 @@ class DiffuseSSPass(Pass):
     @staticmethod
     def gather(frame: Frame, settings: ScreenSpaceGISettings, mips, radius: float, sent: np.ndarray) -> np.ndarray:
         """One bounce (``gi/indirect_ss.frag``) of the light ``sent`` by each pixel's
-        surface ((H, W, 3), GL row order), colour-free at the receiver. The senders'
-        light is read as each texel's own at the level a sample reads (nearest, so it is
-        never blended across a silhouette with a neighbour's)."""
+        surface ((H, W, 3), GL row order), colour-free at the receiver."""
         gbuffer = frame.resources["gbuffer"]
         rgba = np.concatenate([sent, np.ones((*sent.shape[:2], 1), np.float32)], axis=-1)
-        ctx = gl.context()
         with GLObjects() as scratch:
-            light = scratch.own(ctx.texture(gbuffer.size, 4, np.ascontiguousarray(rgba, np.float32).tobytes(),
-                                            dtype="f4"))
-            light.build_mipmaps()
-            light.filter = (ctx.NEAREST_MIPMAP_NEAREST, ctx.NEAREST)
-            light.repeat_x = light.repeat_y = False
+            light = scratch.own(gl.data_texture(gbuffer.size, 4, np.ascontiguousarray(rgba, np.float32).tobytes()))
             target = scratch.target(gbuffer.size, 4)
             gl.fullscreen("gi/indirect_ss.frag", target.fbo,
                           {"u_depth_mips": mips.texture, "u_depth": gbuffer.depth, "u_normal": gbuffer.normal,

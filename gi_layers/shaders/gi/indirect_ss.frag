@@ -36,7 +36,7 @@
 
 uniform sampler2D u_depth;     // planar depth, 0 for background
 uniform sampler2D u_normal;    // view-space shading normals
-uniform sampler2D u_radiance;  // light each pixel's surface reflects (direct x colour), with MIP levels
+uniform sampler2D u_radiance;  // light each pixel's surface sends (what it receives x its colour)
 uniform int u_slices;
 uniform int u_steps;
 uniform float u_thickness;     // depth of the slab behind each depth sample, as a fraction of R
@@ -107,7 +107,10 @@ void main() {
         float phi = PI * (float(i) + u.x) / float(u_slices);
         vec3 e = cos(phi) * t1 + sin(phi) * t2;
         float nv = dot(n, v), ne = dot(n, e);
-        float projected = length(vec2(nv, ne));
+        // A shading normal facing slightly away from the viewer (at silhouettes) is
+        // taken at the visible half's edge, in the weight as in gamma, so that light
+        // of 1 from everywhere gives at most 1.
+        float projected = length(vec2(max(nv, 0.0), ne));
         if (projected < 1e-6) continue;
         float gamma = atan(ne, max(nv, 0.0));
         vec2 dir_plane = u_orthographic ? e.xy : e.xy * depth + p.xy * e.z;
@@ -135,11 +138,15 @@ void main() {
                 uint fresh = sector_mask(min(front, back), max(front, back), gamma) & ~seen;
                 if (fresh == 0u) continue;
                 seen |= fresh;
-                // Its lit side must face p (a zero normal, background at a coarse
-                // level's edge, faces nothing).
-                vec3 n_s = texelFetch(u_normal, ivec2(q), 0).xyz;
+                // The sender is the pixel under the sample, its normal and its light
+                // read from the same texel (a coarser level's blend would mix a
+                // foreground's light into the far surface that level keeps). Its lit
+                // side must face p (a zero normal, background beside a coarse level's
+                // texel, faces nothing).
+                ivec2 sender = ivec2(q);
+                vec3 n_s = texelFetch(u_normal, sender, 0).xyz;
                 if (!(dot(n_s, -delta) > 0.0)) continue;
-                slice_light += textureLod(u_radiance, q / u_size, level).rgb * sector_weight(fresh, gamma);
+                slice_light += texelFetch(u_radiance, sender, 0).rgb * sector_weight(fresh, gamma);
             }
         }
         sum += projected * slice_light;
