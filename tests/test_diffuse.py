@@ -367,3 +367,35 @@ def test_a_light_of_no_power_is_left_out_and_the_report_says_so():
     scene.lights = lamp
     alone = diffuse(scene, samples=8)
     np.testing.assert_array_equal(both.layers["diffuse_direct"], alone.layers["diffuse_direct"])
+
+
+def test_lights_that_reach_no_surface_are_left_out_and_the_report_says_why():
+    """A spot pointing at the sky and an area light facing it light nothing: they are
+    left out by name and reason, and the layers are those of the scene without them,
+    bit for bit. A spot high above whose narrow cone misses the scene's centre but
+    finds the floor 10 units out is kept (a cull on the centre alone, or on the box's
+    corners, would drop it)."""
+    camera_to_world = translation(0, -6, 4) @ rotation_x(np.radians(60))
+    w2c = np.linalg.inv(camera_to_world)
+    scene = lit_floor(type="POINT", position=(0.0, -1.0, 3.0), color=(300.0,) * 3, name="Lamp")
+    aim = np.array([10.0, 0.0, -50.0]) / np.linalg.norm([10.0, 0.0, -50.0])
+    far = Light("SPOT", position=(0.0, 0.0, 50.0), direction=tuple(aim), spot_size=float(np.radians(5.0)),
+                color=(1e5,) * 3, name="Far")
+    idle = [Light("SPOT", position=(0.0, 0.0, 3.0), direction=(0.0, 0.0, 1.0), color=(500.0,) * 3, name="SpotUp"),
+            Light("AREA", position=(0.0, 0.0, 3.0), direction=(0.0, 0.0, 1.0), color=(500.0,) * 3, name="AreaUp")]
+    lamp = scene.lights
+
+    def with_lights(extra):
+        more = Lights.of([to_view(light, w2c) for light in extra])
+        return dataclasses.replace(scene, lights=Lights(
+            **{name: np.concatenate([getattr(lamp, name), getattr(more, name)]) for name in Lights.FIELDS},
+            names=["Lamp"] + [light.name for light in extra]))
+
+    every = diffuse(with_lights([idle[0], far, idle[1]]), samples=8)
+    note = every.report["scene"]["diffuse"]
+    assert note["lights"] == 2
+    assert note["lights_skipped"] == {"its cone misses every surface": ["SpotUp"],
+                                      "every surface lies behind it": ["AreaUp"]}
+    needed = diffuse(with_lights([far]), samples=8)
+    for name in ("diffuse_direct", "diffuse_indirect"):
+        np.testing.assert_array_equal(every.layers[name], needed.layers[name])

@@ -94,16 +94,18 @@ def lit_corner(bounces, **settings):
 
 def test_each_further_bounce_is_one_more_gather_of_what_the_screen_sends():
     """In a lit corner seen from outside, every sender of every bounce is on screen:
-    per channel the gathers stay within 20 % of the path tracer from below, at one bounce and at
-    two (the far ends of the walls lose most: the samples' slabs leave gaps between
-    them there), and the second bounce adds what it adds there, within 5 % (stopping
-    after one gather, or adding the first gather's light uncoloured, does not)."""
+    per channel the gathers stay within 12 % of the path tracer from below, at one
+    bounce and at two (measured 7-11 %: the sectors' rounding, the far ends of the
+    walls), and the second bounce adds what it adds there, within 5 %. Stopping after
+    one gather, adding the first gather's light uncoloured, or not joining samples of
+    one surface (the gaps between their slabs then let sky through the far walls:
+    measured 12-16 % low) each fail."""
     one, two = lit_corner(1), lit_corner(2)
     lit = two["diffuse_indirect"].min(axis=-1) > 0.02
     assert lit.sum() > 500
     for layers in (one, two):
         ratio = layers["diffuse_indirect_ss"][lit].mean(axis=0) / layers["diffuse_indirect"][lit].mean(axis=0)
-        assert np.all((ratio > 0.8) & (ratio < 1.03)), ratio
+        assert np.all((ratio > 0.88) & (ratio < 1.03)), ratio
     gained = two["diffuse_indirect_ss"][lit].mean(axis=0) / one["diffuse_indirect_ss"][lit].mean(axis=0)
     expected = two["diffuse_indirect"][lit].mean(axis=0) / one["diffuse_indirect"][lit].mean(axis=0)
     np.testing.assert_allclose(gained, expected, rtol=0.05)

@@ -37,6 +37,7 @@ from ..raytrace.progressive import accumulate
 from ..raytrace.shading import images_note, instance_shading, shading_atlas
 from ..raytrace.world import sampled_size, world_emits, world_textures
 from ..readback import place_in_output
+from ..scene import LIGHT_TYPES
 from .ao_common import camera_uniforms
 from .raytrace import RAY_REACH, RAY_SEED, RaySettings, denoised
 
@@ -56,10 +57,57 @@ DIFFUSE_SPECS = (
 )
 
 
-def shining(lights):
-    """The lights that give any light (a light of zero power or colour costs a shadow ray
-    per vertex for nothing)."""
-    return lights.subset((lights.color > 0).any(axis=1))
+BOX_CORNERS = np.array([[(c >> axis) & 1 for axis in range(3)] for c in range(8)], bool)  # which are high
+
+
+def instance_boxes(scene) -> np.ndarray:
+    """(I, 8, 3): the corners of every instance's mesh box, placed in view space (all
+    that a path's bounces can reach lies in their hulls)."""
+    if not scene.meshes or scene.instance_mesh.size == 0:
+        return np.zeros((0, 8, 3))
+    bounds = np.array([(m.vertex_positions.min(axis=0), m.vertex_positions.max(axis=0)) if len(m.vertex_positions)
+                       else (np.zeros(3), np.zeros(3)) for m in scene.meshes], np.float64)  # (M, 2, 3)
+    corners = np.where(BOX_CORNERS[None], bounds[:, None, 1], bounds[:, None, 0])[scene.instance_mesh]
+    matrices = scene.instance_to_camera
+    return corners @ np.swapaxes(matrices[:, :3, :3], 1, 2) + matrices[:, None, :3, 3]
+
+
+# Why each light the diffuse passes leave out gives no light to any surface.
+NO_POWER = "no power"
+SPOT_MISSES = "its cone misses every surface"
+AREA_FACES_AWAY = "every surface lies behind it"
+
+
+def reaching(lights, boxes: np.ndarray) -> tuple[object, dict]:
+    """The lights that can light some surface of the scene, and, by reason, the names of
+    those that cannot (``boxes``: ``instance_boxes``): no power or colour; a spot whose
+    cone (at most a half-space) misses every instance, its box behind the plane the
+    spot points out of or its bounding sphere (grown by the spot's radius) outside the
+    cone, since a point outside the cone gets nothing (``lights.glsl``'s
+    ``spot_factor``); an area light with every box behind its plane, since it emits on
+    one side. Each
+    costs a shadow ray per vertex for nothing, and none changes the light of any
+    pixel."""
+    keep = (lights.color > 0).any(axis=1)
+    reasons = {NO_POWER: ~keep}
+    if boxes.size and lights.count:
+        centres = boxes.mean(axis=1)  # (I, 3)
+        radii = np.linalg.norm(boxes - centres[:, None], axis=2).max(axis=1)
+        to = centres[None] - lights.position[:, None]  # (L, I, 3)
+        dist = np.linalg.norm(to, axis=2)
+        reach = radii[None] + lights.radius[:, None]
+        cos_axis = np.einsum("lij,lj->li", to, lights.direction) / np.maximum(dist, 1e-300)
+        apart = np.arccos(np.clip(cos_axis, -1.0, 1.0)) - np.arcsin(np.clip(reach / np.maximum(dist, 1e-300), 0.0, 1.0))
+        ahead = np.einsum("likj,lj->lik", boxes[None] - lights.position[:, None, None], lights.direction)  # (L, I, 8)
+        behind = (ahead <= 0).all(axis=2)  # the instance's box lies behind the light's plane
+        outside = ((dist > reach) & (apart >= lights.spot_size[:, None] / 2)) | behind
+        spot = (lights.kind == LIGHT_TYPES.index("SPOT")) & outside.all(axis=1)
+        area = (lights.kind == LIGHT_TYPES.index("AREA")) & behind.all(axis=1)
+        reasons[SPOT_MISSES], reasons[AREA_FACES_AWAY] = spot & keep, area & keep
+        keep = keep & ~spot & ~area
+    names = lights.names if len(lights.names) == lights.count else [f"light {i}" for i in range(lights.count)]
+    skipped = {why: sorted(n for n, out in zip(names, which, strict=True) if out) for why, which in reasons.items()}
+    return lights.subset(keep), {why: n for why, n in skipped.items() if n}
 
 
 class DiffusePass(Pass):
@@ -115,6 +163,7 @@ class TracedPaths:
 
     sums: np.ndarray
     lights: object
+    lights_skipped: dict  # reason -> names of the lights left out
     emitters: object
     world_lit: bool
     lit: bool
@@ -143,7 +192,7 @@ def trace_paths(frame: Frame, samples: int, batch: int, seed: int, bounces: int)
     grid = frame.resources["grid"]
     size = frame.resources["gbuffer"].size
     paths = scene.light_paths
-    used, emitters, world_lit = shining(scene.lights), scene_emitters(scene), world_emits(scene)
+    (used, skipped), emitters, world_lit = reaching(scene.lights, instance_boxes(scene)), scene_emitters(scene), world_emits(scene)
     lit = used.count > 0 or emitters.count > 0 or world_lit
     with GLObjects() as scratch:
         shading_rows = instance_shading(scene)
@@ -166,7 +215,7 @@ def trace_paths(frame: Frame, samples: int, batch: int, seed: int, bounces: int)
              "u_seed": seed & 0xFFFFFFFF},
             outputs=3,
         )
-    return TracedPaths(sums, used, emitters, world_lit, lit)
+    return TracedPaths(sums, used, skipped, emitters, world_lit, lit)
 
 
 def sources_note(scene, traced: TracedPaths) -> dict:
@@ -175,8 +224,7 @@ def sources_note(scene, traced: TracedPaths) -> dict:
     used, emitters = traced.lights, traced.emitters
     return {
         "lights": used.count,
-        **({"lights_skipped": {"no power": sorted(set(scene.lights.names) - set(used.names))}}
-           if used.count < scene.lights.count else {}),
+        **({"lights_skipped": traced.lights_skipped} if traced.lights_skipped else {}),
         "emitters": {"objects": emitters.objects, "triangles": emitters.count},
         "world": world_note(scene, traced.world_lit),
         **({"base_color_images": images_note(scene)} if scene.images else {}),

@@ -8,7 +8,7 @@
 // screen as the light it receives times its colour (u_radiance: its direct light for
 // the first bounce, plus the last gather's result for each later one). Light from
 // surfaces off screen or hidden behind others is not in the depth buffer: E is low
-// there, never made up.
+// there.
 //
 // The hemisphere is written in GTAO's slices (Jimenez et al. 2016, see ao/gtao.frag):
 // planes through the view vector v at angle phi round it, a direction being its angle
@@ -25,7 +25,9 @@
 // Bitmask"): the slice's half hemisphere is cut into 32 equal sectors of theta; the
 // search walks outwards on both sides, nearest first, and each depth sample stands for
 // a slab from its surface point to u_thickness * R behind it, covering the sectors
-// between the two ends' angles. Sectors it covers that nothing nearer covered see it:
+// between the two ends' angles; where it and the sample before it lie on one surface,
+// the sectors between their angles too (the search's steps grow with distance, and
+// slabs alone would leave gaps between far samples of a floor). Sectors it covers that nothing nearer covered see it:
 // they receive its light, weighted by their exact share of the cosine integral
 // (sector_weight), if its lit side faces p. Sectors never covered see the sky or what
 // the screen does not hold, and add nothing (light straight from the world is direct).
@@ -122,6 +124,10 @@ void main() {
             vec3 s_dir = side == 0 ? e : -e;
             vec2 d_px = side == 0 ? dir_px : -dir_px;
             float extent = search_extent(centre, p, v, s_dir, d_px, pixels_per_plane);
+            bool joined = false;  // the last sample, if the next may join it
+            vec3 last_s = vec3(0.0);
+            vec2 last_q = vec2(0.0);
+            float last_front = 0.0;
             for (int k = 0; k < u_steps; ++k) {
                 float t = (float(k) + u.y) / float(u_steps);
                 float offset_px = mix(1.0, max(extent, 1.0), t * t);
@@ -129,13 +135,26 @@ void main() {
                 if (any(lessThan(q, vec2(0.0))) || any(greaterThanEqual(q, u_size))) break;
                 float level = mip_level(offset_px);
                 vec3 s;
-                if (!surface_point(q, level, s)) continue;
+                bool has = surface_point(q, level, s);
                 vec3 delta = s - p;
                 float dist = length(delta);
-                if (!(dist > 0.0) || dist > u_radius) continue;
+                if (!has || !(dist > 0.0) || dist > u_radius) { joined = false; continue; }
                 vec3 behind = s + slab * (u_orthographic ? vec3(0.0, 0.0, -1.0) : normalize(s)) - p;
                 float front = slice_angle(delta, v, e), back = slice_angle(behind, v, e);
-                uint fresh = sector_mask(min(front, back), max(front, back), gamma) & ~seen;
+                float lo = min(front, back), hi = max(front, back);
+                // One surface between the last sample and this one (the depth buffer
+                // half way between them on screen lies within a slab of their chord)
+                // hides the directions between them too: far apart, two samples'
+                // slabs alone leave gaps of sky in a floor.
+                vec3 middle;
+                if (joined && surface_point(0.5 * (q + last_q), level, middle)
+                    && distance(middle, 0.5 * (s + last_s)) <= slab) {
+                    lo = min(lo, last_front);
+                    hi = max(hi, last_front);
+                }
+                joined = true;
+                last_s = s; last_q = q; last_front = front;
+                uint fresh = sector_mask(lo, hi, gamma) & ~seen;
                 if (fresh == 0u) continue;
                 seen |= fresh;
                 // The sender is the pixel under the sample, its normal and its light
