@@ -142,13 +142,17 @@ void main() {
                 vec3 behind = s + slab * (u_orthographic ? vec3(0.0, 0.0, -1.0) : normalize(s)) - p;
                 float front = slice_angle(delta, v, e), back = slice_angle(behind, v, e);
                 float lo = min(front, back), hi = max(front, back);
-                // One surface between the last sample and this one (the depth buffer
-                // half way between them on screen lies within a slab of their chord)
-                // hides the directions between them too: far apart, two samples'
-                // slabs alone leave gaps of sky in a floor.
+                // One surface between the last sample and this one hides the
+                // directions between them too: far apart, two samples' slabs alone
+                // leave gaps of sky in a floor. One surface: half way between them on
+                // screen the depth buffer lies within a slab of their chord, whose
+                // depth there is the harmonic mean of theirs (1 / depth is affine on
+                // screen along a projected line; depth itself, orthographic), so a
+                // plane always joins.
                 vec3 middle;
-                if (joined && surface_point(0.5 * (q + last_q), level, middle)
-                    && distance(middle, 0.5 * (s + last_s)) <= slab) {
+                float d0 = -last_s.z, d1 = -s.z;
+                float chord = u_orthographic ? 0.5 * (d0 + d1) : 2.0 * d0 * d1 / (d0 + d1);
+                if (joined && surface_point(0.5 * (q + last_q), level, middle) && abs(-middle.z - chord) <= slab) {
                     lo = min(lo, last_front);
                     hi = max(hi, last_front);
                 }
