@@ -1,6 +1,8 @@
 """The screen-space bounce (``diffuse_indirect_ss``) against the path tracer cut after one
 bounce, where every sender it needs is on screen, and what it must not make up."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -9,10 +11,11 @@ from gi_layers.core.scene import InstanceShading, Light, LightPaths, Lights
 from synthetic import planar_quad, scene_of
 import test_diffuse
 
-# Converged on both sides: 256 one-bounce paths; the bounce gathered over 16 slices of
-# 16 steps from 16 direct paths per pixel.
+# Converged on both sides: 256 one-bounce paths; the bounce gathered at every pixel over
+# 16 slices of 16 steps from 16 direct paths per pixel.
 CONVERGED = {"diffuse.samples": 256, "diffuse.denoise": "off", "diffuse_ss.denoise": "off",
-             "diffuse_ss.direct_samples": 16, "diffuse_ss.slices": 16, "diffuse_ss.steps": 16}
+             "diffuse_ss.direct_samples": 16, "diffuse_ss.slices": 16, "diffuse_ss.steps": 16,
+             "diffuse_ss.resolution": 1.0}
 RED = (0.6, 0.15, 0.1)
 
 
@@ -54,6 +57,29 @@ def test_the_floor_takes_the_red_of_the_box(converged):
     bleed = lambda image: image[floor].mean(axis=0) / image[floor].mean(axis=0)[0]
     np.testing.assert_allclose(bleed(ss), bleed(pt), rtol=0.03)
     assert bleed(ss)[1] < 0.5
+
+
+def test_gathering_at_half_resolution_gives_the_full_resolution_light():
+    """The receivers at half resolution, the senders at full, brought back depth-aware:
+    on a 192x144 frame of the box the mean over the lit pixels within 3 % of the full
+    resolution's, and the box's face and the floor each within 5 % (measured: 0.1 and
+    1.3 %). Without the normal test at the box's foot the floor there takes the face's
+    light: +15 % (tried)."""
+    def at(resolution):
+        scene = test_diffuse.lit_floor(type="POINT", position=(0.0, -1.0, 3.0), color=(300.0,) * 3, radius=0.1)
+        scene = dataclasses.replace(scene, camera=dataclasses.replace(scene.camera, resolution=(192, 144)))
+        scene.light_paths = LightPaths(diffuse_bounces=1)
+        return render_layers(scene, ["diffuse_indirect_ss", "diffuse_color"],
+                             {**CONVERGED, "diffuse_ss.resolution": resolution}).layers
+
+    full, half = at(1.0), at(0.5)
+    lit = full["diffuse_indirect_ss"][..., 0] > 0.02
+    assert lit.sum() > 500
+    mean = lambda layers, where: layers["diffuse_indirect_ss"][where].mean()
+    assert abs(mean(half, lit) / mean(full, lit) - 1) < 0.03
+    for albedo in (0.6, 0.3):
+        part = lit & np.isclose(full["diffuse_color"][..., 0], albedo)
+        assert part.sum() > 100 and abs(mean(half, part) / mean(full, part) - 1) < 0.05, albedo
 
 
 def test_nothing_emitting_gives_zero_and_the_report_says_what_it_misses():

@@ -30,7 +30,7 @@ from ..gl_objects import GLObjects
 from ..graph import Frame, LayerSpec, Pass
 from ..params import Param
 from ..readback import place_in_output, texture_rows
-from .ao_common import camera_uniforms
+from .ao_common import RESOLUTIONS, SHARED_PARAMETERS, camera_uniforms, gbuffer_at
 from .diffuse import RGB, sources_note, trace_paths
 from .gtao_depth import depth_mips
 from .raytrace import RAY_REACH, RAY_SEED, denoised, visible_box
@@ -38,6 +38,8 @@ from .raytrace import RAY_REACH, RAY_SEED, denoised, visible_box
 LAYER = LayerSpec("diffuse_indirect_ss", "Diffuse Indirect SS", RGB,
                   "indirect diffuse light gathered from the surfaces on screen (screen space), colour-free like "
                   "Diffuse Indirect; misses what the screen does not hold; 0 for background")
+# The depth-aware upsampler's plane tolerance (relative to depth): the AO methods' default.
+UPSAMPLE_TOLERANCE = SHARED_PARAMETERS["blur_tolerance"].default
 MISSES = "light from surfaces off screen, behind the camera or hidden behind others, at every bounce"
 
 
@@ -47,6 +49,7 @@ class ScreenSpaceGISettings(denoise.DenoiseSettings):
     steps: int
     radius: float
     thickness: float
+    resolution: float
     direct_samples: int
     bounces: int
     batch: int
@@ -60,11 +63,13 @@ class DiffuseSSPass(Pass):
     layers = (LAYER,)
     parameters = {
         "slices": Param(4, 1, 32, "slices through the view vector per pixel (each searched both ways)"),
-        "steps": Param(8, 1, 64, "depth samples per slice side"),
+        "steps": Param(16, 1, 64, "depth samples per slice side"),
         "radius": Param(1.0, 1e-3, 100.0, "how far surfaces send light, as a fraction of the diagonal of the box "
                         "of visible points"),
         "thickness": Param(0.1, 0.0, 100.0, "each depth sample hides what lies this far behind it, as a fraction "
                            "of the radius"),
+        "resolution": Param(0.5, doc="gather at this fraction of the output size (the senders are read at full "
+                            "size)", choices=RESOLUTIONS),
         "direct_samples": Param(1, 1, 65536, "paths per pixel of the direct light the surfaces send"),
         "bounces": Param(4, 1, 64, "at most this many bounces (the scene's diffuse bounces, if fewer), each one "
                          "more gather of the last one's light"),
@@ -74,10 +79,10 @@ class DiffuseSSPass(Pass):
     }
     Settings = ScreenSpaceGISettings
     presets = {
-        "low": {"slices": 2, "steps": 6, "denoise": "fast"},
-        "medium": {"slices": 4, "steps": 8, "denoise": "fast"},
-        "high": {"slices": 8, "steps": 12, "direct_samples": 4, "denoise": "fast"},
-        "ultra": {"slices": 16, "steps": 16, "direct_samples": 16, "denoise": "fast"},
+        "low": {"slices": 2, "steps": 8, "resolution": 0.25, "denoise": "fast"},
+        "medium": {"slices": 4, "steps": 16, "resolution": 0.5, "denoise": "fast"},
+        "high": {"slices": 8, "steps": 24, "resolution": 0.5, "direct_samples": 4, "denoise": "fast"},
+        "ultra": {"slices": 16, "steps": 32, "resolution": 1.0, "direct_samples": 16, "denoise": "fast"},
     }
 
     def run(self, frame: Frame) -> None:
@@ -102,18 +107,28 @@ class DiffuseSSPass(Pass):
     @staticmethod
     def gather(frame: Frame, settings: ScreenSpaceGISettings, mips, radius: float, sent: np.ndarray) -> np.ndarray:
         """One bounce (``gi/indirect_ss.frag``) of the light ``sent`` by each pixel's
-        surface ((H, W, 3), GL row order), colour-free at the receiver."""
-        gbuffer = frame.resources["gbuffer"]
+        surface ((H, W, 3), GL row order), colour-free at the receiver, gathered at
+        ``resolution`` and brought back to full size depth- and normal-aware
+        (``gi/upsample_rgb.frag``)."""
+        full = frame.resources["gbuffer"]
+        low = gbuffer_at(frame, settings.resolution)
         rgba = np.concatenate([sent, np.ones((*sent.shape[:2], 1), np.float32)], axis=-1)
         with GLObjects() as scratch:
-            light = scratch.own(gl.data_texture(gbuffer.size, 4, np.ascontiguousarray(rgba, np.float32).tobytes()))
-            target = scratch.target(gbuffer.size, 4)
+            light = scratch.own(gl.data_texture(full.size, 4, np.ascontiguousarray(rgba, np.float32).tobytes()))
+            target = scratch.target(low.size, 4)
             gl.fullscreen("gi/indirect_ss.frag", target.fbo,
-                          {"u_depth_mips": mips.texture, "u_depth": gbuffer.depth, "u_normal": gbuffer.normal,
-                           "u_radiance": light},
-                          {**camera_uniforms(frame, gbuffer.size), **mips.uniforms(), "u_radius": radius,
+                          {"u_depth_mips": mips.texture, "u_low_depth": low.depth, "u_low_normal": low.normal,
+                           "u_normal": full.normal, "u_radiance": light},
+                          {**camera_uniforms(frame, full.size), **mips.uniforms(), "u_radius": radius,
                            "u_slices": settings.slices, "u_steps": settings.steps, "u_thickness": settings.thickness,
                            "u_seed": settings.seed & 0xFFFFFFFF})
-            return np.ascontiguousarray(texture_rows(target.texture, 4)[..., :3])
+            if settings.resolution == 1.0:
+                return np.ascontiguousarray(texture_rows(target.texture, 4)[..., :3])
+            up = scratch.target(full.size, 4)
+            gl.fullscreen("gi/upsample_rgb.frag", up.fbo,
+                          {"u_light": target.texture, "u_low_depth": low.depth, "u_low_normal": low.normal,
+                           "u_normal": full.normal, "u_depth": full.depth},
+                          {**camera_uniforms(frame, full.size), "u_plane_tolerance": UPSAMPLE_TOLERANCE})
+            return np.ascontiguousarray(texture_rows(up.texture, 4)[..., :3])
 
 RAY_REACH[LAYER.name] = RAY_REACH["diffuse_indirect"]

@@ -36,8 +36,9 @@
 #include "common/view.glsl"
 #include "ao/depth_pyramid.glsl"
 
-uniform sampler2D u_depth;     // planar depth, 0 for background
-uniform sampler2D u_normal;    // view-space shading normals
+uniform sampler2D u_low_depth;   // the receivers: planar depth (0 for background) at the resolution evaluated
+uniform sampler2D u_low_normal;  // and their view-space shading normals
+uniform sampler2D u_normal;      // the senders' normals, full resolution (u_size)
 uniform sampler2D u_radiance;  // light each pixel's surface sends (what it receives x its colour)
 uniform int u_slices;
 uniform int u_steps;
@@ -87,14 +88,56 @@ float slice_angle(vec3 d, vec3 v, vec3 e) {
     return atan(dot(d, e), dot(d, v));
 }
 
+// One surface between two samples a (at pixel qa) and b (at qb): half way between
+// them on screen the depth buffer lies within a slab of their chord, whose depth there
+// is the harmonic mean of theirs (1 / depth is affine on screen along a projected line;
+// depth itself, orthographic), so a plane always joins.
+bool one_surface(vec3 a, vec2 qa, vec3 b, vec2 qb, float level, float slab) {
+    vec3 middle;
+    if (!surface_point(0.5 * (qa + qb), level, middle)) return false;
+    float da = -a.z, db = -b.z;
+    float chord = u_orthographic ? 0.5 * (da + db) : 2.0 * da * db / (da + db);
+    return abs(-middle.z - chord) <= slab;
+}
+
+// What the depth sample s at pixel q sends to p through the sectors it hides that no
+// nearer sample hid (`seen`): its slab's, and with `join` those back to the angle of
+// the sample before it (one surface spans the two). Returns the angle of s.
+//   The sender is the pixel under the sample, its normal and its light read from the
+// same texel (a coarser level's blend would mix a foreground's light into the far
+// surface that level keeps). Its lit side must face p (a zero normal, background
+// beside a coarse level's texel, faces nothing).
+float take(vec3 s, vec2 q, vec3 p, vec3 v, vec3 e, float gamma, float slab, bool join, float last_front,
+           inout uint seen, inout vec3 light) {
+    vec3 delta = s - p;
+    vec3 behind = s + slab * (u_orthographic ? vec3(0.0, 0.0, -1.0) : normalize(s)) - p;
+    float front = slice_angle(delta, v, e), back = slice_angle(behind, v, e);
+    float lo = min(front, back), hi = max(front, back);
+    if (join) { lo = min(lo, last_front); hi = max(hi, last_front); }
+    uint fresh = sector_mask(lo, hi, gamma) & ~seen;
+    if (fresh == 0u) return front;
+    seen |= fresh;
+    ivec2 sender = ivec2(q);
+    if (dot(texelFetch(u_normal, sender, 0).xyz, -delta) > 0.0)
+        light += texelFetch(u_radiance, sender, 0).rgb * sector_weight(fresh, gamma);
+    return front;
+}
+
+bool within_radius(vec3 s, vec3 p) {
+    float dist = length(s - p);
+    return dist > 0.0 && dist <= u_radius;
+}
+
 void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);
     out_indirect = vec4(0.0);
-    float depth = texelFetch(u_depth, texel, 0).r;
+    float depth = texelFetch(u_low_depth, texel, 0).r;
     if (depth <= 0.0) return;
-    vec2 centre = vec2(texel) + 0.5;
+    // This texel's centre in full-resolution pixels, where a reduced G-buffer's depth
+    // lies on its surface (ao/downsample.frag); the senders are read at full resolution.
+    vec2 centre = (vec2(texel) + 0.5) * u_size / vec2(textureSize(u_low_depth, 0));
     vec3 p = view_position(centre, depth);
-    vec3 n = normalize(texelFetch(u_normal, texel, 0).xyz);
+    vec3 n = normalize(texelFetch(u_low_normal, texel, 0).xyz);
     vec3 v = towards_viewer(p);
     vec2 pixels_per_plane = u_size / (u_viewplane.yw - u_viewplane.xz);
     vec3 t1 = normalize(cross(abs(v.y) < 0.99 ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0), v));
@@ -135,41 +178,22 @@ void main() {
                 if (any(lessThan(q, vec2(0.0))) || any(greaterThanEqual(q, u_size))) break;
                 float level = mip_level(offset_px);
                 vec3 s;
-                bool has = surface_point(q, level, s);
-                vec3 delta = s - p;
-                float dist = length(delta);
-                if (!has || !(dist > 0.0) || dist > u_radius) { joined = false; continue; }
-                vec3 behind = s + slab * (u_orthographic ? vec3(0.0, 0.0, -1.0) : normalize(s)) - p;
-                float front = slice_angle(delta, v, e), back = slice_angle(behind, v, e);
-                float lo = min(front, back), hi = max(front, back);
-                // One surface between the last sample and this one hides the
-                // directions between them too: far apart, two samples' slabs alone
-                // leave gaps of sky in a floor. One surface: half way between them on
-                // screen the depth buffer lies within a slab of their chord, whose
-                // depth there is the harmonic mean of theirs (1 / depth is affine on
-                // screen along a projected line; depth itself, orthographic), so a
-                // plane always joins.
-                vec3 middle;
-                float d0 = -last_s.z, d1 = -s.z;
-                float chord = u_orthographic ? 0.5 * (d0 + d1) : 2.0 * d0 * d1 / (d0 + d1);
-                if (joined && surface_point(0.5 * (q + last_q), level, middle) && abs(-middle.z - chord) <= slab) {
-                    lo = min(lo, last_front);
-                    hi = max(hi, last_front);
+                if (!surface_point(q, level, s) || !within_radius(s, p)) { joined = false; continue; }
+                bool join = joined && one_surface(last_s, last_q, s, q, level, slab);
+                if (joined && !join) {
+                    // Not one surface (a crease between a floor and a wall, an object
+                    // before a wall): the depth buffer half way may join either side.
+                    vec2 qm = 0.5 * (last_q + q);
+                    vec3 m;
+                    if (surface_point(qm, level, m) && within_radius(m, p)) {
+                        bool join_m = one_surface(last_s, last_q, m, qm, level, slab);
+                        last_front = take(m, qm, p, v, e, gamma, slab, join_m, last_front, seen, slice_light);
+                        join = one_surface(m, qm, s, q, level, slab);
+                    }
                 }
+                last_front = take(s, q, p, v, e, gamma, slab, join, last_front, seen, slice_light);
                 joined = true;
-                last_s = s; last_q = q; last_front = front;
-                uint fresh = sector_mask(lo, hi, gamma) & ~seen;
-                if (fresh == 0u) continue;
-                seen |= fresh;
-                // The sender is the pixel under the sample, its normal and its light
-                // read from the same texel (a coarser level's blend would mix a
-                // foreground's light into the far surface that level keeps). Its lit
-                // side must face p (a zero normal, background beside a coarse level's
-                // texel, faces nothing).
-                ivec2 sender = ivec2(q);
-                vec3 n_s = texelFetch(u_normal, sender, 0).xyz;
-                if (!(dot(n_s, -delta) > 0.0)) continue;
-                slice_light += texelFetch(u_radiance, sender, 0).rgb * sector_weight(fresh, gamma);
+                last_s = s; last_q = q;
             }
         }
         sum += projected * slice_light;
