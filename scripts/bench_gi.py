@@ -1,8 +1,8 @@
 """Path-traced diffuse light against Cycles' Diffuse Indirect pass: error and time.
 
     source scripts/lib/env.sh && ensure_venv 5.3 && $VENV/bin/python scripts/bench_gi.py \
-        [--resolution 480x270] [--reference-samples 1024] [--samples 1,2,4,8,16,32,64] \
-        [--denoised-samples 1,2,4,8,16] [--screen-space low,medium,high,ultra]
+        [--resolution 480x270] [--reference-samples 1024] [--samples 1,2,4,8,16,32,64] [--ours-samples ...] \
+        [--denoised-samples 1,2,4,8,16] [--screen-space low,medium,high,ultra] [--no-oidn-peers]
         [--scenes cornell,emitter_room,court] [--out build/bench/gi.json]
 
 Per scene (``gilayers_dev/gi_scenes.py``): Cycles at ``--reference-samples``, as two
@@ -14,7 +14,9 @@ passes and GI Layers' raw ``diffuse`` pass, and GI Layers with the fast denoiser
 preset of ``--screen-space``, against the same reference: one bounce from what the
 screen holds, so its error includes what it leaves out by design. Each row is the MAE of Diffuse Indirect (mean over the RGB
 channels and the pixels both renderers cover) and its bias against the reference, and
-the frame's wall time: Cycles' render operator, GI Layers' ``render_layers`` after the
+the frame's wall time: Cycles' render operator (plus Open Image Denoise for the Cycles +
+OIDN peer, as the Denoise node runs it with the Normal and Diffuse Color passes as
+guides, on Diffuse Indirect), GI Layers' ``render_layers`` after the
 extraction (both warm: shaders compiled, Cycles' kernels loaded, by a first render
 that is not timed). The speed-up at equal MAE follows ``gilayers bench``: the peer's
 time at our MAE, interpolated on log-log along its rows
@@ -78,6 +80,20 @@ def cycles(scene, samples: int, seed: int) -> tuple[dict, float]:
     return layers, report["render_seconds"]
 
 
+def cycles_denoised(image: dict) -> tuple[dict, float]:
+    """Cycles' Diffuse Indirect denoised by Open Image Denoise as Blender's Denoise node
+    does it, HDR, with the Normal pass and Diffuse Color as guides: called in the
+    library Blender loaded (bit for bit the node's result, without the node's scene and
+    EXR round trip that a compositor set-up does not pay; the node where the library is
+    not found). Returns the denoised pass and OIDN's time."""
+    from gi_layers.blender import oidn
+
+    via = oidn.LIBRARY if oidn.available(oidn.LIBRARY) else oidn.NODE
+    started = time.perf_counter()
+    out = oidn.denoise(image["diffuse_indirect"], image["normal"], image["diffuse_color"], hdr=True, via=via)
+    return {"diffuse_indirect": out}, time.perf_counter() - started
+
+
 def bench_scene(name: str, args, rows: list) -> dict:
     from gi_layers.blender.extract import extract
 
@@ -99,11 +115,18 @@ def bench_scene(name: str, args, rows: list) -> dict:
     noise = {p: float(np.abs(a[p] - b[p])[mask].mean() / 2) for p in PASSES}
     info = {"scene": name, "reference_samples": 2 * half, "reference_seconds": 2 * seconds,
             "reference_noise_mae": noise, "pixels": int(mask[..., 0].sum())}
-    points = [("cycles", n) for n in args.samples] + [("ours", n) for n in args.samples] \
+    raw_cycles = {}
+    points = [("cycles", n) for n in args.samples] \
+        + [("cycles + oidn", n) for n in (args.samples if args.oidn_peers else [])] + [("ours", n) for n in args.ours_samples] \
         + [("ours + fast", n) for n in args.denoised_samples] + [("ours SS", preset) for preset in args.screen_space]
     for method, point in points:
         if method == "cycles":
             image, seconds = cycles(scene, point, 7)
+            raw_cycles[point] = image, seconds
+        elif method == "cycles + oidn":
+            image, seconds = raw_cycles[point]
+            image, node_seconds = cycles_denoised(image)
+            seconds += node_seconds
         elif method == "ours SS":
             image, seconds = ours_screen_space(arrays, point, 7)
         else:
@@ -121,18 +144,25 @@ def bench_scene(name: str, args, rows: list) -> dict:
     return info
 
 
+PEERS = ("cycles", "cycles + oidn")
+
+
 def equal_error(rows: list) -> list[dict]:
+    """Each of our rows against each peer: the peer's time at our MAE."""
     out = []
     for scene in dict.fromkeys(r["scene"] for r in rows):
-        peer = [r for r in rows if r["scene"] == scene and r["method"] == "cycles"]
-        for r in rows:
-            if r["scene"] != scene or r["method"] == "cycles":
+        for peer_name in PEERS:
+            peer = [r for r in rows if r["scene"] == scene and r["method"] == peer_name]
+            if not peer:
                 continue
-            at = bench_report.time_at_mae(peer, r["mae"])
-            out.append({"scene": scene, "method": r["method"], "point": r["point"], "mae": r["mae"],
-                        "frame_s": r["frame_s"], "cycles_s": None if at is None else at[0],
-                        "extrapolated": None if at is None else at[1],
-                        "speedup": None if at is None else at[0] / r["frame_s"]})
+            for r in rows:
+                if r["scene"] != scene or r["method"] in PEERS:
+                    continue
+                at = bench_report.time_at_mae(peer, r["mae"])
+                out.append({"scene": scene, "peer": peer_name, "method": r["method"], "point": r["point"],
+                            "mae": r["mae"], "frame_s": r["frame_s"], "cycles_s": None if at is None else at[0],
+                            "extrapolated": None if at is None else at[1],
+                            "speedup": None if at is None else at[0] / r["frame_s"]})
     return out
 
 
@@ -141,15 +171,19 @@ def main() -> int:
     parser.add_argument("--resolution", default="480x270")
     parser.add_argument("--reference-samples", type=int, default=1024)
     parser.add_argument("--samples", default="1,2,4,8,16,32,64")
+    parser.add_argument("--ours-samples", help="raw sample counts of ours (default: --samples)")
     parser.add_argument("--denoised-samples", default="1,2,4,8,16")
     parser.add_argument("--screen-space", default="low,medium,high,ultra",
                         help="presets of the screen-space bounce to measure (empty: none)")
+    parser.add_argument("--no-oidn-peers", dest="oidn_peers", action="store_false",
+                        help="leave out Cycles + Open Image Denoise (Blender's Denoise node) at each Cycles sample count")
     parser.add_argument("--scenes", default=",".join(SCENES))
     parser.add_argument("--out", default=str(ROOT / "build" / "bench" / "gi.json"))
     args = parser.parse_args()
     try:
         args.resolution = tuple(int(v) for v in args.resolution.lower().split("x"))
         args.samples, args.denoised_samples = _ints(args.samples), _ints(args.denoised_samples)
+        args.ours_samples = args.samples if args.ours_samples is None else _ints(args.ours_samples)
         args.screen_space = [p for p in args.screen_space.split(",") if p]
     except ValueError:
         parser.error("--resolution is WxH and sample lists are comma-separated integers")
@@ -159,6 +193,11 @@ def main() -> int:
     from gi_layers.core import gl
 
     gl.probe()
+    if args.oidn_peers:
+        from gi_layers.blender import oidn
+
+        if not (oidn.available(oidn.LIBRARY) or oidn.available(oidn.NODE)):  # probes kept out of the timed rows
+            parser.error("this Blender has no Open Image Denoise: run with --no-oidn-peers")
     rows, scenes = [], []
     for name in args.scenes.split(","):
         scenes.append(bench_scene(name, args, rows))
@@ -167,11 +206,12 @@ def main() -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"machine": bench_report_machine(), "resolution": list(args.resolution),
                                "scenes": scenes, "rows": rows, "equal_error": table}, indent=2) + "\n")
-    print("\nequal MAE of Diffuse Indirect: our time, Cycles' time, speed-up")
+    print("\nequal MAE of Diffuse Indirect: our time, the peer's time, speed-up")
     for r in table:
-        speed = "n/a (beyond Cycles' measured range)" if r["speedup"] is None else \
+        speed = "n/a (beyond the peer's measured range)" if r["speedup"] is None else \
             f"{r['cycles_s']:.2f} s, {r['speedup']:.2f}x{' (extrapolated)' if r['extrapolated'] else ''}"
-        print(f"  {r['scene']:13s} {r['method']:12s} {r['point']:8s} MAE {r['mae']:.4f}  {r['frame_s']:.2f} s  {speed}")
+        print(f"  {r['scene']:13s} vs {r['peer']:13s} {r['method']:12s} {r['point']:8s} MAE {r['mae']:.4f}  "
+              f"{r['frame_s']:.2f} s  {speed}")
     print(f"wrote {out}")
     return 0
 

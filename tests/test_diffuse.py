@@ -399,3 +399,27 @@ def test_lights_that_reach_no_surface_are_left_out_and_the_report_says_why():
     needed = diffuse(with_lights([far]), samples=8)
     for name in ("diffuse_direct", "diffuse_indirect"):
         np.testing.assert_array_equal(every.layers[name], needed.layers[name])
+
+
+def test_the_light_cull_keeps_lights_whose_shape_reaches_past_its_plane_or_axis():
+    """``reaching`` on hand-made boxes: an area light whose axes lean out of its plane
+    (a sheared parent) has points up to that lean behind the plane through its centre,
+    so a box just behind that plane may be lit and is kept, while the same light square
+    to its direction leaves it out; a spot's direction is an axis whatever its length
+    (a box 17 degrees off the axis of a 45 degree cone is kept)."""
+    from gi_layers.core.passes.diffuse import AREA_FACES_AWAY, BOX_CORNERS, reaching
+
+    def box(low, high):
+        return np.where(BOX_CORNERS, np.asarray(high, float), np.asarray(low, float))[None]
+
+    below = box((-1.0, -1.0, 0.05), (1.0, 1.0, 0.1))  # just above an area light pointing down from z = 0
+    square = Light("AREA", direction=(0.0, 0.0, -1.0), size=(2.0, 2.0), name="square")
+    leaning = Light("AREA", direction=(0.0, 0.0, -1.0), axis_u=tuple(np.array([1.0, 0.0, 0.2]) / np.sqrt(1.04)),
+                    size=(2.0, 2.0), name="leaning")
+    kept, skipped = reaching(Lights.of([square, leaning]), below)
+    assert kept.names == ["leaning"] and skipped == {AREA_FACES_AWAY: ["square"]}
+    off_axis = np.tan(np.radians(17.0)) * 5.0
+    target = box((off_axis - 0.1, -0.1, -5.1), (off_axis + 0.1, 0.1, -4.9))
+    short = Light("SPOT", direction=(0.0, 0.0, -0.5), spot_size=float(np.radians(45.0)), radius=0.0, name="short")
+    kept, skipped = reaching(Lights.of([short]), target)
+    assert kept.names == ["short"] and skipped == {}

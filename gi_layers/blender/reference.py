@@ -194,8 +194,8 @@ DIFFUSE_PASSES = {spec.name: (spec.exr_pass_blender_4, spec.exr_pass) for spec i
 def render_diffuse_reference(scene, view_layer, samples: int, seed: int = 0) -> tuple[dict, dict]:
     """Cycles' Diffuse Direct, Indirect and Color passes with the scene's bounces and
     clamps (caustics off, as ``configure_cycles`` sets: they are glossy paths, which
-    diffuse-only scenes have none of), under the diffuse layers' names: ((H, W, 3)
-    float32 by name, report)."""
+    diffuse-only scenes have none of), under the diffuse layers' names, and the Normal
+    pass (``normal``, a denoiser's guide): ((H, W, 3) float32 by name, report)."""
     max_bounces = scene.cycles.max_bounces  # configure_cycles turns bounces off for the AO passes
     configure_cycles(scene, view_layer, samples, None, seed)
     scene.cycles.max_bounces = max_bounces
@@ -205,6 +205,7 @@ def render_diffuse_reference(scene, view_layer, samples: int, seed: int = 0) -> 
     vl = view_layer.name
     layers = {name: np.stack([_find(channels, vl, names, c) for c in "RGB"], axis=-1).astype(np.float32)
               for name, names in DIFFUSE_PASSES.items()}
+    layers["normal"] = np.stack([_find(channels, vl, ("Normal",), c) for c in "XYZ"], axis=-1).astype(np.float32)
     cycles = scene.cycles
     return layers, {"engine": "CYCLES", "samples": samples, "seed": seed, "render_seconds": seconds,
                     "diffuse_bounces": cycles.diffuse_bounces, "max_bounces": cycles.max_bounces,

@@ -96,13 +96,20 @@ def reaching(lights, boxes: np.ndarray) -> tuple[object, dict]:
         to = centres[None] - lights.position[:, None]  # (L, I, 3)
         dist = np.linalg.norm(to, axis=2)
         reach = radii[None] + lights.radius[:, None]
-        cos_axis = np.einsum("lij,lj->li", to, lights.direction) / np.maximum(dist, 1e-300)
+        length = np.linalg.norm(lights.direction, axis=1)
+        axis = lights.direction / np.where(length > 0, length, 1.0)[:, None]  # a zero axis: no test passes
+        cos_axis = np.einsum("lij,lj->li", to, axis) / np.maximum(dist, 1e-300)
         apart = np.arccos(np.clip(cos_axis, -1.0, 1.0)) - np.arcsin(np.clip(reach / np.maximum(dist, 1e-300), 0.0, 1.0))
-        ahead = np.einsum("likj,lj->lik", boxes[None] - lights.position[:, None, None], lights.direction)  # (L, I, 8)
-        behind = (ahead <= 0).all(axis=2)  # the instance's box lies behind the light's plane
-        outside = ((dist > reach) & (apart >= lights.spot_size[:, None] / 2)) | behind
+        ahead = np.einsum("likj,lj->lik", boxes[None] - lights.position[:, None, None], axis)  # (L, I, 8)
+        behind = (ahead <= 0).all(axis=2) & (length > 0)[:, None]  # the box lies behind the light's plane
+        outside = ((dist > reach) & (apart >= lights.spot_size[:, None] / 2) & (length > 0)[:, None]) | behind
         spot = (lights.kind == LIGHT_TYPES.index("SPOT")) & outside.all(axis=1)
-        area = (lights.kind == LIGHT_TYPES.index("AREA")) & behind.all(axis=1)
+        # An area light's points lie off the plane through its centre where its axes are
+        # not square to its direction (a sheared parent): behind by that much at most.
+        tilt = (lights.size[:, 0] / 2 * np.abs(np.einsum("lj,lj->l", lights.axis_u, axis))
+                + lights.size[:, 1] / 2 * np.abs(np.einsum("lj,lj->l", lights.axis_v, axis)))
+        behind_area = (ahead <= -tilt[:, None, None]).all(axis=2) & (length > 0)[:, None]
+        area = (lights.kind == LIGHT_TYPES.index("AREA")) & behind_area.all(axis=1)
         reasons[SPOT_MISSES], reasons[AREA_FACES_AWAY] = spot & keep, area & keep
         keep = keep & ~spot & ~area
     names = lights.names if len(lights.names) == lights.count else [f"light {i}" for i in range(lights.count)]

@@ -66,7 +66,7 @@ class DiffuseSSPass(Pass):
         "steps": Param(16, 1, 64, "depth samples per slice side"),
         "radius": Param(1.0, 1e-3, 100.0, "how far surfaces send light, as a fraction of the diagonal of the box "
                         "of visible points"),
-        "thickness": Param(0.1, 0.0, 100.0, "each depth sample hides what lies this far behind it, as a fraction "
+        "thickness": Param(0.1, 1e-3, 100.0, "each depth sample hides what lies this far behind it, as a fraction "
                            "of the radius"),
         "resolution": Param(0.5, doc="gather at this fraction of the output size (the senders are read at full "
                             "size)", choices=RESOLUTIONS),

@@ -6,7 +6,8 @@
 // and that its normal is within NORMAL_AGREEMENT of this pixel's. The second matters
 // for light where it does not for AO: at a crease (a box on a floor) the face's texels
 // lie on the floor's plane near the crease, but the two faces receive different light.
-// If no texel passes, the one nearest the tangent plane is taken.
+// If no texel passes, the one nearest the tangent plane is taken (with no tap on a
+// surface, the texel the pixel was reduced into).
 #include "common/view.glsl"
 
 uniform sampler2D u_light;       // low resolution, rgb
@@ -47,6 +48,10 @@ void main() {
         float w = (bilinear + 1e-3) * (gap <= u_plane_tolerance * depth && agrees ? 1.0 : 0.0);
         sum += w * light;
         weight_sum += w;
+    }
+    if (nearest_gap == 1e30) {  // no tap on a surface: the texel this pixel was reduced into
+        ivec2 own = clamp(ivec2(gl_FragCoord.xy * scale), ivec2(0), ivec2(low_size) - 1);
+        if (texelFetch(u_low_depth, own, 0).r > 0.0) nearest = texelFetch(u_light, own, 0).rgb;
     }
     out_light = vec4(weight_sum > 0.0 ? sum / weight_sum : nearest, 1.0);
 }
