@@ -2,7 +2,8 @@
 
     source scripts/lib/env.sh && ensure_venv 5.3 && $VENV/bin/python scripts/bench_gi.py \
         [--resolution 480x270] [--reference-samples 1024] [--samples 1,2,4,8,16,32,64] [--ours-samples ...] \
-        [--denoised-samples 1,2,4,8,16] [--screen-space low,medium,high,ultra] [--no-oidn-peers]
+        [--denoised-samples 1,2,4,8,16] [--quality-samples 1,2] [--screen-space low,medium,high,ultra]
+        [--no-oidn-peers]
         [--scenes cornell,emitter_room,court] [--out build/bench/gi.json]
 
 Per scene (``gilayers_dev/gi_scenes.py``): Cycles at ``--reference-samples``, as two
@@ -109,6 +110,8 @@ def bench_scene(name: str, args, rows: list) -> dict:
     reference = {p: (a[p] + b[p]) / 2 for p in PASSES}
     warm, _ = ours(arrays, 1, "off", 0)
     ours(arrays, 1, "fast", 0)
+    if args.quality_samples:
+        ours(arrays, 1, "quality", 0)
     if args.screen_space:
         ours_screen_space(arrays, args.screen_space[0], 0)
     mask = (warm["depth"][..., 0] < 1e9)[..., None].repeat(3, axis=-1)
@@ -118,7 +121,7 @@ def bench_scene(name: str, args, rows: list) -> dict:
     raw_cycles = {}
     points = [("cycles", n) for n in args.samples] \
         + [("cycles + oidn", n) for n in (args.samples if args.oidn_peers else [])] + [("ours", n) for n in args.ours_samples] \
-        + [("ours + fast", n) for n in args.denoised_samples] + [("ours SS", preset) for preset in args.screen_space]
+        + [("ours + fast", n) for n in args.denoised_samples] + [("ours + quality", n) for n in args.quality_samples] + [("ours SS", preset) for preset in args.screen_space]
     for method, point in points:
         if method == "cycles":
             image, seconds = cycles(scene, point, 7)
@@ -130,7 +133,7 @@ def bench_scene(name: str, args, rows: list) -> dict:
         elif method == "ours SS":
             image, seconds = ours_screen_space(arrays, point, 7)
         else:
-            image, seconds = ours(arrays, point, "fast" if method == "ours + fast" else "off", 7)
+            image, seconds = ours(arrays, point, {"ours": "off", "ours + fast": "fast", "ours + quality": "quality"}[method], 7)
         row = {"scene": name, "method": method, "point": point if method == "ours SS" else f"{point} spp",
                "frame_s": seconds, **({} if method == "ours SS" else {"samples": point})}
         for p in PASSES:
@@ -173,6 +176,8 @@ def main() -> int:
     parser.add_argument("--samples", default="1,2,4,8,16,32,64")
     parser.add_argument("--ours-samples", help="raw sample counts of ours (default: --samples)")
     parser.add_argument("--denoised-samples", default="1,2,4,8,16")
+    parser.add_argument("--quality-samples", default="",
+                        help="sample counts of ours with the quality denoiser (Open Image Denoise; empty: none)")
     parser.add_argument("--screen-space", default="low,medium,high,ultra",
                         help="presets of the screen-space bounce to measure (empty: none)")
     parser.add_argument("--no-oidn-peers", dest="oidn_peers", action="store_false",
@@ -183,6 +188,7 @@ def main() -> int:
     try:
         args.resolution = tuple(int(v) for v in args.resolution.lower().split("x"))
         args.samples, args.denoised_samples = _ints(args.samples), _ints(args.denoised_samples)
+        args.quality_samples = _ints(args.quality_samples)
         args.ours_samples = args.samples if args.ours_samples is None else _ints(args.ours_samples)
         args.screen_space = [p for p in args.screen_space.split(",") if p]
     except ValueError:

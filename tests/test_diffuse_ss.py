@@ -135,3 +135,16 @@ def test_each_further_bounce_is_one_more_gather_of_what_the_screen_sends():
     gained = two["diffuse_indirect_ss"][lit].mean(axis=0) / one["diffuse_indirect_ss"][lit].mean(axis=0)
     expected = two["diffuse_indirect"][lit].mean(axis=0) / one["diffuse_indirect"][lit].mean(axis=0)
     np.testing.assert_allclose(gained, expected, rtol=0.05)
+
+
+def test_it_says_when_the_screen_hides_most_senders_and_not_when_it_shows_them(converged):
+    """The camera inside a closed room sees one wall: nearly every direction from it
+    meets a wall the screen does not show, and the render warns. Before the box on its
+    floor the screen shows what the light-carrying directions meet (what escapes sends
+    nothing), and nothing is said."""
+    inside = render_layers(test_diffuse.emitting_room(), ["diffuse_indirect_ss"], {})
+    note = inside.report["scene"]["diffuse_ss"]
+    warned = lambda report: any(line.startswith("diffuse_indirect_ss:") for line in report.get("warnings", []))
+    assert note["unseen_senders"] > 0.5 and warned(inside.report), note
+    open_note = converged.report["scene"]["diffuse_ss"]
+    assert open_note["unseen_senders"] < open_note["warn_above"] and not warned(converged.report), open_note

@@ -21,6 +21,7 @@ table as the path tracer.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,7 +30,10 @@ from .. import denoise, gl
 from ..gl_objects import GLObjects
 from ..graph import Frame, LayerSpec, Pass
 from ..params import Param
-from ..readback import place_in_output, texture_rows
+from ..raytrace.gpu import trace_rays
+from ..readback import gbuffer_pixels, place_in_output, texture_rows
+from ..scene import VISIBLE_DIFFUSE
+from . import offscreen
 from .ao_common import RESOLUTIONS, SHARED_PARAMETERS, camera_uniforms, gbuffer_at
 from .diffuse import RGB, sources_note, trace_paths
 from .gtao_depth import depth_mips
@@ -54,6 +58,47 @@ class ScreenSpaceGISettings(denoise.DenoiseSettings):
     bounces: int
     batch: int
     seed: int
+
+
+def unseen_senders(frame: Frame, radius: float) -> float:
+    """The share of the light-carrying directions the screen cannot gather from: for
+    ``offscreen``'s sampled visible points and cosine-distributed directions, rays
+    through the grid up to ``radius``; a ray that hits a surface the G-buffer does not
+    show there (off screen, behind the camera, hidden behind another surface: its hit's
+    depth outside the span of the depth buffer's 3x3 pixels round its projection, by
+    more than 2 %) is one the gather misses. Rays that escape count as seen: what lies
+    beyond them sends no indirect light, and the gather finds none either."""
+    position, normal = offscreen.sampled_points(frame)
+    if len(position) == 0:
+        return 0.0
+    camera = frame.scene.camera
+    depth_at = position[:, 2:3] * -1.0
+    ends = offscreen.endpoints(position, normal, 1.0)  # (P, D, 3): p + d
+    directions = (ends - position[:, None]).reshape(-1, 3)
+    origins = np.repeat(position + normal * (1e-4 * depth_at), ends.shape[1], axis=0)
+    hits = trace_rays(frame.resources["grid"], origins, directions, 0.0, radius, visibility=VISIBLE_DIFFUSE)
+    points = origins + hits.t[:, None] * directions
+    x, y, in_depth = offscreen.project(camera, points)
+    image = gbuffer_pixels(frame, "depth")[::-1, :, 0]  # GL rows, y up, as project's
+    h, w = image.shape
+    col = np.clip(np.floor(x).astype(np.int64), 0, w - 1)
+    row = np.clip(np.floor(y).astype(np.int64), 0, h - 1)
+    on_frame = in_depth & (x >= 0) & (x < w) & (y >= 0) & (y < h)
+    padded = np.pad(np.where(image > 0, image, np.nan), 1, constant_values=np.nan)
+    near = np.stack([padded[row + 1 + dy, col + 1 + dx] for dy in (-1, 0, 1) for dx in (-1, 0, 1)], axis=-1)
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-background neighbourhoods
+        low, high = np.nanmin(near, axis=-1), np.nanmax(near, axis=-1)
+    d = -points[:, 2]
+    shown = on_frame & (d >= low * (1 - SHOWN_TOLERANCE)) & (d <= high * (1 + SHOWN_TOLERANCE))
+    return float((hits.hit & ~shown).mean())
+
+
+SHOWN_TOLERANCE = 0.02  # a hit within 2 % of the depth buffer's span round its pixel is on screen
+# The warning's threshold is the screen-space AO layers' (offscreen.WARN_UNSEEN_FRACTION):
+# on scripts/bench_gi.py's scenes at 160x90 the measure is 0.075 on both courts (the
+# layer 0.03-0.05 low there at medium) and 0.215 in the Cornell box and the emitter room,
+# seen through their open sides (0.07-0.27 low); inside a closed room, 0.92.
 
 
 class DiffuseSSPass(Pass):
@@ -97,7 +142,14 @@ class DiffuseSSPass(Pass):
         gathered = np.zeros_like(direct)
         if visible is not None and traced.lit and bounces > 0:
             radius = settings.radius * float(np.linalg.norm(visible[1] - visible[0]))
-            notes.update(radius=radius, bounces=bounces)
+            unseen = unseen_senders(frame, radius)
+            notes.update(radius=radius, bounces=bounces, unseen_senders=round(unseen, 4),
+                         warn_above=offscreen.WARN_UNSEEN_FRACTION)
+            if unseen > offscreen.WARN_UNSEEN_FRACTION:
+                frame.warnings["diffuse_ss"] = (
+                    f"{LAYER.name}: {unseen:.0%} of the light-carrying directions within its radius ({radius:.3g}) "
+                    "meet surfaces the screen does not show (off screen, behind the camera or hidden): it may miss "
+                    "that share of the indirect light (diffuse_indirect traces everything)")
             mips = depth_mips(frame, gbuffer, radius)
             for _ in range(bounces):  # each gather carries the last one's light a bounce further
                 gathered = self.gather(frame, settings, mips, radius, (direct + gathered) * colour)
