@@ -148,3 +148,17 @@ def test_it_says_when_the_screen_hides_most_senders_and_not_when_it_shows_them(c
     assert note["unseen_senders"] > 0.5 and warned(inside.report), note
     open_note = converged.report["scene"]["diffuse_ss"]
     assert open_note["unseen_senders"] < open_note["warn_above"] and not warned(converged.report), open_note
+
+
+@pytest.mark.parametrize("border", [(0.25, 0.25, 1.0, 1.0), (0.3, 0.0, 0.8, 0.7)])
+def test_a_border_render_measures_the_senders_in_its_own_window(border):
+    """With a render border off the frame's corner the G-buffer covers only the border's
+    pixels, and hits are looked up there: on the open scene (0.008 unbordered) the
+    measure rises only by the senders now outside the window (measured 0.020 and 0.022,
+    at 96x72), where looking hits up as if the window began at the frame's corner gives
+    0.077 and 0.087."""
+    scene = test_diffuse.lit_floor(type="POINT", position=(0.0, -1.0, 3.0), color=(300.0,) * 3, radius=0.1)
+    scene = dataclasses.replace(scene, camera=dataclasses.replace(scene.camera, border=border, resolution=(96, 72)))
+    scene.light_paths = LightPaths(diffuse_bounces=1)
+    note = render_layers(scene, ["diffuse_indirect_ss"], {}).report["scene"]["diffuse_ss"]
+    assert note["unseen_senders"] < 0.04, note

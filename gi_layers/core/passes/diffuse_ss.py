@@ -79,6 +79,8 @@ def unseen_senders(frame: Frame, radius: float) -> float:
     hits = trace_rays(frame.resources["grid"], origins, directions, 0.0, radius, visibility=VISIBLE_DIFFUSE)
     points = origins + hits.t[:, None] * directions
     x, y, in_depth = offscreen.project(camera, points)
+    window = camera.window()  # the G-buffer covers the rendered window of the frame's pixels
+    x, y = x - window.x0, y - window.y0
     image = gbuffer_pixels(frame, "depth")[::-1, :, 0]  # GL rows, y up, as project's
     h, w = image.shape
     col = np.clip(np.floor(x).astype(np.int64), 0, w - 1)
