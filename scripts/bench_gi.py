@@ -11,14 +11,15 @@ renders of half the samples with different seeds, is the reference (their mean);
 mean absolute difference of the halves, halved, is the reference's own noise in the
 MAE it gives (reported, not subtracted). Then, at each of ``--samples``: Cycles' raw
 passes and GI Layers' raw ``diffuse`` pass, and GI Layers with the fast denoiser at
-``--denoised-samples``, and the screen-space bounce (``diffuse_indirect_ss``) at each
-preset of ``--screen-space``, against the same reference: one bounce from what the
-screen holds, so its error includes what it leaves out by design. Each row is the MAE of Diffuse Indirect (mean over the RGB
-channels and the pixels both renderers cover) and its bias against the reference, and
-the frame's wall time: Cycles' render operator (plus Open Image Denoise for the Cycles +
-OIDN peer, as the Denoise node runs it with the Normal and Diffuse Color passes as
-guides, on Diffuse Indirect), GI Layers' ``render_layers`` after the
-extraction (both warm: shaders compiled, Cycles' kernels loaded, by a first render
+``--denoised-samples`` (and the quality one at ``--quality-samples``), and the
+screen-space bounce (``diffuse_indirect_ss``) at each preset of ``--screen-space``,
+against the same reference: gathered from what the screen holds, so its error
+includes what it leaves out by design. Each row is the MAE of Diffuse Indirect (mean
+over the RGB channels and the pixels both renderers cover) and its bias against the
+reference, and the frame's wall time: Cycles' render operator (plus Open Image
+Denoise for the Cycles + OIDN peer, as the Denoise node runs it with the Normal and
+Diffuse Color passes as guides, on Diffuse Indirect), GI Layers' ``render_layers``
+after the extraction (both warm: shaders compiled, Cycles' kernels loaded, by a first render
 that is not timed). The speed-up at equal MAE follows ``gilayers bench``: the peer's
 time at our MAE, interpolated on log-log along its rows
 (``bench_report.time_at_mae``).
@@ -147,19 +148,16 @@ def bench_scene(name: str, args, rows: list) -> dict:
     return info
 
 
-PEERS = ("cycles", "cycles + oidn")
-
-
 def equal_error(rows: list) -> list[dict]:
-    """Each of our rows against each peer: the peer's time at our MAE."""
+    """Each of our rows against each peer (``bench_report.PEERS``): the peer's time at our MAE."""
     out = []
     for scene in dict.fromkeys(r["scene"] for r in rows):
-        for peer_name in PEERS:
+        for peer_name in bench_report.PEERS:
             peer = [r for r in rows if r["scene"] == scene and r["method"] == peer_name]
             if not peer:
                 continue
             for r in rows:
-                if r["scene"] != scene or r["method"] in PEERS:
+                if r["scene"] != scene or r["method"] in bench_report.PEERS:
                     continue
                 at = bench_report.time_at_mae(peer, r["mae"])
                 out.append({"scene": scene, "peer": peer_name, "method": r["method"], "point": r["point"],

@@ -3,6 +3,7 @@ counting, Russian roulette, colour-free division), Cycles' clamp rule, what is s
 and Cycles' own Diffuse Direct / Indirect / Color passes of a Cornell-style box."""
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -407,10 +408,10 @@ def test_the_light_cull_keeps_lights_whose_shape_reaches_past_its_plane_or_axis(
     so a box just behind that plane may be lit and is kept, while the same light square
     to its direction leaves it out; a spot's direction is an axis whatever its length
     (a box 17 degrees off the axis of a 45 degree cone is kept)."""
-    from gi_layers.core.passes.diffuse import AREA_FACES_AWAY, BOX_CORNERS, reaching
+    from gi_layers.core.passes.diffuse import AREA_FACES_AWAY, reaching
 
     def box(low, high):
-        return np.where(BOX_CORNERS, np.asarray(high, float), np.asarray(low, float))[None]
+        return np.array(list(itertools.product(*zip(low, high, strict=True))), float)[None]
 
     below = box((-1.0, -1.0, 0.05), (1.0, 1.0, 0.1))  # just above an area light pointing down from z = 0
     square = Light("AREA", direction=(0.0, 0.0, -1.0), size=(2.0, 2.0), name="square")

@@ -35,6 +35,7 @@ from ..raytrace import lights as light_gpu
 from ..raytrace.emitters import emitter_texture, scene_emitters
 from ..raytrace.progressive import accumulate
 from ..raytrace.shading import images_note, instance_shading, shading_atlas
+from ..raytrace.triangles import placed_corners
 from ..raytrace.world import sampled_size, world_emits, world_textures
 from ..readback import place_in_output
 from ..scene import LIGHT_TYPES
@@ -57,19 +58,13 @@ DIFFUSE_SPECS = (
 )
 
 
-BOX_CORNERS = np.array([[(c >> axis) & 1 for axis in range(3)] for c in range(8)], bool)  # which are high
-
-
-def instance_boxes(scene) -> np.ndarray:
+def instance_corners(scene) -> np.ndarray:
     """(I, 8, 3): the corners of every instance's mesh box, placed in view space (all
-    that a path's bounces can reach lies in their hulls)."""
-    if not scene.meshes or scene.instance_mesh.size == 0:
-        return np.zeros((0, 8, 3))
-    bounds = np.array([(m.vertex_positions.min(axis=0), m.vertex_positions.max(axis=0)) if len(m.vertex_positions)
-                       else (np.zeros(3), np.zeros(3)) for m in scene.meshes], np.float64)  # (M, 2, 3)
-    corners = np.where(BOX_CORNERS[None], bounds[:, None, 1], bounds[:, None, 0])[scene.instance_mesh]
-    matrices = scene.instance_to_camera
-    return corners @ np.swapaxes(matrices[:, :3, :3], 1, 2) + matrices[:, None, :3, 3]
+    that a path's bounces can reach lies in their hulls); meshes without vertices have
+    no surface and are left out."""
+    parts = [placed_corners(mesh, scene.instance_to_camera[scene.instance_mesh == index])
+             for index, mesh in enumerate(scene.meshes) if len(mesh.vertex_positions)]
+    return np.concatenate(parts) if parts else np.zeros((0, 8, 3))
 
 
 # Why each light the diffuse passes leave out gives no light to any surface.
@@ -80,14 +75,13 @@ AREA_FACES_AWAY = "every surface lies behind it"
 
 def reaching(lights, boxes: np.ndarray) -> tuple[object, dict]:
     """The lights that can light some surface of the scene, and, by reason, the names of
-    those that cannot (``boxes``: ``instance_boxes``): no power or colour; a spot whose
-    cone (at most a half-space) misses every instance, its box behind the plane the
-    spot points out of or its bounding sphere (grown by the spot's radius) outside the
-    cone, since a point outside the cone gets nothing (``lights.glsl``'s
+    those that cannot (``boxes``: ``instance_corners``): no power or colour; a spot
+    whose cone (at most a half-space) misses every instance, its box behind the plane
+    the spot points out of or its bounding sphere (grown by the spot's radius) outside
+    the cone, since a point outside the cone gets nothing (``lights.glsl``'s
     ``spot_factor``); an area light with every box behind its plane, since it emits on
-    one side. Each
-    costs a shadow ray per vertex for nothing, and none changes the light of any
-    pixel."""
+    one side. Each costs a shadow ray per vertex for nothing, and none changes the
+    light of any pixel."""
     keep = (lights.color > 0).any(axis=1)
     reasons = {NO_POWER: ~keep}
     if boxes.size and lights.count:
@@ -97,18 +91,19 @@ def reaching(lights, boxes: np.ndarray) -> tuple[object, dict]:
         dist = np.linalg.norm(to, axis=2)
         reach = radii[None] + lights.radius[:, None]
         length = np.linalg.norm(lights.direction, axis=1)
-        axis = lights.direction / np.where(length > 0, length, 1.0)[:, None]  # a zero axis: no test passes
+        has_axis = (length > 0)[:, None]  # a zero axis: no test passes
+        axis = lights.direction / np.where(length > 0, length, 1.0)[:, None]
         cos_axis = np.einsum("lij,lj->li", to, axis) / np.maximum(dist, 1e-300)
         apart = np.arccos(np.clip(cos_axis, -1.0, 1.0)) - np.arcsin(np.clip(reach / np.maximum(dist, 1e-300), 0.0, 1.0))
         ahead = np.einsum("likj,lj->lik", boxes[None] - lights.position[:, None, None], axis)  # (L, I, 8)
-        behind = (ahead <= 0).all(axis=2) & (length > 0)[:, None]  # the box lies behind the light's plane
-        outside = ((dist > reach) & (apart >= lights.spot_size[:, None] / 2) & (length > 0)[:, None]) | behind
+        behind = (ahead <= 0).all(axis=2) & has_axis  # the box lies behind the light's plane
+        outside = ((dist > reach) & (apart >= lights.spot_size[:, None] / 2) & has_axis) | behind
         spot = (lights.kind == LIGHT_TYPES.index("SPOT")) & outside.all(axis=1)
         # An area light's points lie off the plane through its centre where its axes are
         # not square to its direction (a sheared parent): behind by that much at most.
         tilt = (lights.size[:, 0] / 2 * np.abs(np.einsum("lj,lj->l", lights.axis_u, axis))
                 + lights.size[:, 1] / 2 * np.abs(np.einsum("lj,lj->l", lights.axis_v, axis)))
-        behind_area = (ahead <= -tilt[:, None, None]).all(axis=2) & (length > 0)[:, None]
+        behind_area = (ahead <= -tilt[:, None, None]).all(axis=2) & has_axis
         area = (lights.kind == LIGHT_TYPES.index("AREA")) & behind_area.all(axis=1)
         reasons[SPOT_MISSES], reasons[AREA_FACES_AWAY] = spot & keep, area & keep
         keep = keep & ~spot & ~area
@@ -199,7 +194,7 @@ def trace_paths(frame: Frame, samples: int, batch: int, seed: int, bounces: int)
     grid = frame.resources["grid"]
     size = frame.resources["gbuffer"].size
     paths = scene.light_paths
-    (used, skipped), emitters, world_lit = reaching(scene.lights, instance_boxes(scene)), scene_emitters(scene), world_emits(scene)
+    (used, skipped), emitters, world_lit = reaching(scene.lights, instance_corners(scene)), scene_emitters(scene), world_emits(scene)
     lit = used.count > 0 or emitters.count > 0 or world_lit
     with GLObjects() as scratch:
         shading_rows = instance_shading(scene)

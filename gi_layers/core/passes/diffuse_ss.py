@@ -88,7 +88,7 @@ def unseen_senders(frame: Frame, radius: float) -> float:
     on_frame = in_depth & (x >= 0) & (x < w) & (y >= 0) & (y < h)
     padded = np.pad(np.where(image > 0, image, np.nan), 1, constant_values=np.nan)
     near = np.stack([padded[row + 1 + dy, col + 1 + dx] for dy in (-1, 0, 1) for dx in (-1, 0, 1)], axis=-1)
-    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-background neighbourhoods
         low, high = np.nanmin(near, axis=-1), np.nanmax(near, axis=-1)
     d = -points[:, 2]
@@ -184,5 +184,6 @@ class DiffuseSSPass(Pass):
                            "u_normal": full.normal, "u_depth": full.depth},
                           {**camera_uniforms(frame, full.size), "u_plane_tolerance": UPSAMPLE_TOLERANCE})
             return np.ascontiguousarray(texture_rows(up.texture, 4)[..., :3])
+
 
 RAY_REACH[LAYER.name] = RAY_REACH["diffuse_indirect"]

@@ -148,9 +148,15 @@ def placed_instances(scene: SceneArrays, mesh_index: int, dets: np.ndarray,
     return chosen
 
 
-def instance_boxes(mesh, matrices: np.ndarray) -> np.ndarray:
-    """(K, 2, 3) view-space bounding boxes (low, high) of a mesh placed by ``matrices``."""
+def placed_corners(mesh, matrices: np.ndarray) -> np.ndarray:
+    """(K, 8, 3) view-space corners of a mesh's object-space bounding box placed by
+    ``matrices``: the mesh lies in their hull."""
     lo, hi = mesh.vertex_positions.min(axis=0).astype(np.float64), mesh.vertex_positions.max(axis=0).astype(np.float64)
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    placed = np.einsum("kij,cj->kci", matrices[:, :3, :3], corners) + matrices[:, None, :3, 3]
+    return np.einsum("kij,cj->kci", matrices[:, :3, :3], corners) + matrices[:, None, :3, 3]
+
+
+def instance_boxes(mesh, matrices: np.ndarray) -> np.ndarray:
+    """(K, 2, 3) view-space bounding boxes (low, high) of a mesh placed by ``matrices``."""
+    placed = placed_corners(mesh, matrices)
     return np.stack([placed.min(axis=1), placed.max(axis=1)], axis=1)
