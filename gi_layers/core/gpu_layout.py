@@ -44,6 +44,9 @@ MESH_ROW_BITS = 10
 # SHADING_ROW_BITS to a row; the base colour images sit in the rows after theirs.
 SHADING_ROW_BITS = 10
 SHADING_TEXELS = 4
+# What the G-buffer drew (raytrace/drawn.py): per scene instance one texel, per triangle
+# of a flattened instance one texel, DRAWN_ROW_BITS to a row.
+DRAWN_ROW_BITS = 12
 # Emitting triangles (raytrace/emitters.py), three texels each.
 EMITTER_ROW_BITS = 10
 
@@ -84,6 +87,7 @@ SHADER_DEFINES: dict[str, str] = {
     **{f"IMAGE_{name.upper()}": str(index) for index, name in enumerate(IMAGE_INTERPOLATIONS)},
     **{f"IMAGE_{name}": str(index) for index, name in enumerate(IMAGE_EXTENSIONS)},
     "EMITTER_ROW_BITS": str(EMITTER_ROW_BITS),
+    "DRAWN_ROW_BITS": str(DRAWN_ROW_BITS),
     **{f"RAY_{name}": str(value) for name, value in
        (("ACTIVE", RAY_ACTIVE), ("WAIT", RAY_WAIT), ("DEAD", RAY_DEAD), ("INACTIVE", RAY_INACTIVE),
         ("OVERFLOW", RAY_OVERFLOW))},

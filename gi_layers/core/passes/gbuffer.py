@@ -1,6 +1,9 @@
 """G-buffer: view-space shading normals and planar depth on Blender's exact camera.
 
-Every screen-space and ray-traced pass starts from these two textures. Each unique
+Every screen-space and ray-traced pass starts from these two textures. A rasterised
+G-buffer also records which triangle it drew at each pixel (the scene instance and the
+triangle's index in its mesh), so the ray passes find each pixel's camera hit with one
+intersection test instead of a walk through the grid (``raytrace/drawn.py``). Each unique
 mesh is uploaded once and drawn for all its instances in one instanced call. The
 ``depth`` and ``normal`` layers are separate passes that read one attachment each, so
 asking for only one of them reads back only that one.
@@ -23,11 +26,12 @@ from .mesh_uploads import UPLOADS, MeshUpload
 
 BACKGROUND_DEPTH = 1.0e10  # what Cycles writes in its Depth pass where no surface is hit
 
-# Per-instance attributes: object->view (16), normal matrix (9), winding sign (1).
-INSTANCE_FORMAT = "4f 4f 4f 4f 3f 3f 3f 1f /i"
+# Per-instance attributes: object->view (16), normal matrix (9), winding sign (1), the
+# scene's instance index (int32 bits).
+INSTANCE_FORMAT = "4f 4f 4f 4f 3f 3f 3f 1f 1i /i"
 INSTANCE_ATTRIBUTES = (
     "in_model_view_0", "in_model_view_1", "in_model_view_2", "in_model_view_3",
-    "in_normal_matrix_0", "in_normal_matrix_1", "in_normal_matrix_2", "in_winding",
+    "in_normal_matrix_0", "in_normal_matrix_1", "in_normal_matrix_2", "in_winding", "in_scene_instance",
 )
 
 
@@ -35,7 +39,8 @@ def instance_records(instance_to_camera: np.ndarray) -> np.ndarray:
     """Pack float64 object->view matrices into the float32 per-instance layout.
 
     The normal matrix is the inverse transpose of the 3x3 part, computed in float64;
-    singular instances (a zero scale) are returned as a mask to leave out.
+    singular instances (a zero scale) are returned as a mask to leave out. The last
+    column holds each record's row index (the scene's instance) as int32 bits.
     """
     m = np.asarray(instance_to_camera, dtype=np.float64)
     linear = m[:, :3, :3]
@@ -44,18 +49,21 @@ def instance_records(instance_to_camera: np.ndarray) -> np.ndarray:
     normal = np.zeros_like(linear)
     if usable.any():
         normal[usable] = np.transpose(np.linalg.inv(linear[usable]), (0, 2, 1))
-    records = np.empty((m.shape[0], 26), dtype=np.float32)
+    records = np.empty((m.shape[0], 27), dtype=np.float32)
     # GLSL mat4(c0, c1, c2, c3) takes columns: store the transpose row-major.
     records[:, 0:16] = np.transpose(m, (0, 2, 1)).reshape(-1, 16)
     records[:, 16:25] = np.transpose(normal, (0, 2, 1)).reshape(-1, 9)
     records[:, 25] = np.sign(det)
+    records[:, 26] = np.arange(m.shape[0], dtype=np.int32).view(np.float32)
     return records, usable
 
 
 @dataclass(frozen=True)
 class GBuffer:
     """View-space shading normals (RGBA32F, xyz) and planar depth (R32F, 0 where no
-    surface is hit) of ``size`` pixels, and the framebuffer that draws both.
+    surface is hit) of ``size`` pixels, and the framebuffer that draws them. A
+    rasterised one also has ``drawn`` (RG32UI): the scene instance + 1 (0 where nothing
+    was drawn) and the index of the triangle in its mesh.
 
     ``window`` is the rectangle of the frame's pixels it covers, at the frame's
     resolution; None for the camera's rendered window. A guard-band G-buffer
@@ -68,13 +76,18 @@ class GBuffer:
     fbo: object
     size: tuple[int, int]
     window: PixelWindow | None = None
+    drawn: object | None = None
 
     @classmethod
     def create(cls, owner: GLObjects, size: tuple[int, int], zbuffer=None, window: PixelWindow | None = None) -> GBuffer:
         """Empty attachments, owned by ``owner``; ``zbuffer`` a depth attachment for
-        rasterising (a downsampled G-buffer, drawn full-screen, needs none)."""
+        rasterising, which adds ``drawn`` (a downsampled G-buffer, drawn full-screen,
+        needs neither)."""
         normal, depth = owner.texture(size, 4), owner.texture(size, 1)
-        return cls(normal, depth, owner.framebuffer([normal, depth], zbuffer), size, window)
+        if zbuffer is None:
+            return cls(normal, depth, owner.framebuffer([normal, depth]), size, window)
+        drawn = owner.texture(size, 2, dtype="u4")
+        return cls(normal, depth, owner.framebuffer([normal, depth, drawn], zbuffer), size, window, drawn)
 
 
 @dataclass(frozen=True)
@@ -158,15 +171,15 @@ def _draw(ctx, prog, upload: MeshUpload, records: np.ndarray) -> None:
         vao = scratch.own(ctx.vertex_array(
             prog,
             [
-                (upload.corner_vertices, "1i", "in_corner_vertex"),
-                (upload.corner_normals, "3f", "in_normal"),
+                (upload.triangles, "1i", "in_corner"),
                 (instances, INSTANCE_FORMAT, *INSTANCE_ATTRIBUTES),
             ],
-            index_buffer=upload.triangles,
-            index_element_size=4,
         ))
-        upload.positions.use(location=0)
-        prog["u_vertex_positions"].value = 0
+        for unit, (name, texture) in enumerate((("u_vertex_positions", upload.positions),
+                                                ("u_corner_vertices", upload.corner_vertices),
+                                                ("u_corner_normals", upload.corner_normals))):
+            texture.use(location=unit)
+            prog[name].value = unit
         vao.render(ctx.TRIANGLES, instances=records.shape[0])
 
 

@@ -10,13 +10,16 @@ from ..scene import same_arrays
 
 
 class MeshUpload:
-    """One mesh's arrays on the GPU, with the arrays they were made from."""
+    """One mesh's arrays on the GPU, with the arrays they were made from: the triangles'
+    corners as a vertex buffer (drawn without an index buffer, so each triangle's three
+    vertices are its own and can carry its index, ``common/gbuffer.vert``), what the
+    corners and vertices hold as textures."""
 
     def __init__(self, ctx, mesh):
         self.source = mesh.arrays
-        self.positions = position_texture(mesh.vertex_positions)
-        self.corner_vertices = ctx.buffer(mesh.corner_vertices)
-        self.corner_normals = ctx.buffer(mesh.corner_normals)
+        self.positions = row_major_texture(mesh.vertex_positions, 3)
+        self.corner_vertices = row_major_texture(mesh.corner_vertices.reshape(-1, 1), 1, "i4")
+        self.corner_normals = row_major_texture(mesh.corner_normals, 3)
         self.triangles = ctx.buffer(mesh.triangles)
         self.reused = False
 
@@ -71,14 +74,15 @@ class MeshUploads:
 UPLOADS = MeshUploads()
 
 
-POSITION_TEXTURE_WIDTH = 4096  # texels per row; 16384 rows reach 67M vertices
+ROW_MAJOR_TEXTURE_WIDTH = 4096  # texels per row; 16384 rows reach 67M vertices or corners
 
 
-def position_texture(positions: np.ndarray):
-    """Vertex positions as an RGB32F texture, row-major, padded to whole rows."""
-    count = max(1, positions.shape[0])
-    width = min(count, POSITION_TEXTURE_WIDTH)
+def row_major_texture(values: np.ndarray, components: int, dtype: str = "f4"):
+    """(N, components) per-vertex or per-corner values as a texture, row-major, padded
+    to whole rows (the shader finds item i at (i % width, i / width))."""
+    count = max(1, values.shape[0])
+    width = min(count, ROW_MAJOR_TEXTURE_WIDTH)
     rows = -(-count // width)
-    data = np.zeros((rows * width, 3), dtype=np.float32)
-    data[: positions.shape[0]] = positions
-    return gl.data_texture((width, rows), 3, data.tobytes())
+    data = np.zeros((rows * width, components), dtype=np.dtype(dtype))
+    data[: values.shape[0]] = values
+    return gl.data_texture((width, rows), components, data.tobytes(), dtype)

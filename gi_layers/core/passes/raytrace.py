@@ -21,6 +21,7 @@ import numpy as np
 from .. import denoise, gl
 from ..graph import Frame, Pass
 from ..params import Param, PassSettings
+from ..raytrace import drawn
 from ..raytrace import grid as grid_build
 from ..raytrace.ao import SurfaceSamples, trace_ao
 from ..raytrace.gpu import GridTextures
@@ -156,9 +157,11 @@ class SurfacesPass(Pass):
         size = frame.resources["gbuffer"].size
         grid = frame.resources["grid"]
         surfaces = frame.resources["surfaces"] = SurfaceSamples.create(frame.gpu, size)
-        raster_depth = frame.resources["gbuffer"].depth
+        gbuffer = frame.resources["gbuffer"]
+        drawn_tables = drawn.upload(frame.gpu, frame.scene, grid)
         gl.fullscreen(
-            "raytrace/surfaces.frag", surfaces.fbo, {**grid.textures(), "u_raster_depth": raster_depth},
+            "raytrace/surfaces.frag", surfaces.fbo,
+            {**grid.textures(), "u_raster_depth": gbuffer.depth, "u_drawn": gbuffer.drawn, **drawn_tables},
             {**grid.uniforms(), **camera_uniforms(frame, size),
              "u_clip": (float(camera.clip_start), float(camera.clip_end))},
         )

@@ -38,6 +38,7 @@ class GridTextures:
     instance_records: object
     mesh_headers: object
     mesh_cells: object
+    instances: Instances  # the instanced meshes and their instances, as uploaded
 
     @classmethod
     def upload(cls, grid: Grid, with_normals: bool = False, instances: Instances | None = None) -> "GridTextures":
@@ -79,7 +80,8 @@ class GridTextures:
         records = gl.row_texture(instance_records(instances), INSTANCE_ROW_BITS, "u4")
         headers = gl.row_texture(packed.mesh_headers, MESH_ROW_BITS, "u4")
         mesh_cells = gl.row_texture(packed.mesh_cells, MESH_ROW_BITS, "u4")
-        return cls(grid, cells, leaf_lo, leaf_size, leaves, refs, vertices, normals, records, headers, mesh_cells)
+        return cls(grid, cells, leaf_lo, leaf_size, leaves, refs, vertices, normals, records, headers, mesh_cells,
+                   instances)
 
     def textures(self) -> dict:
         named = {"u_grid_cells": self.cells, "u_grid_leaf_lo": self.leaf_lo, "u_grid_leaf_size": self.leaf_size,
@@ -149,13 +151,19 @@ def instance_records(instances: Instances) -> np.ndarray:
     return out
 
 
+def triangle_bases(grid: Grid, instances: Instances) -> np.ndarray:
+    """Where the world's triangles (0) and each instanced mesh's start in the triangle
+    textures, and (last) how many there are in all."""
+    return np.cumsum([0] + [g.triangles.count for g in (grid, *instances.meshes)])
+
+
 class _Packed:
     """The world's and the instanced meshes' leaves, references and triangles laid end
     to end, each mesh's indices offset by what comes before it."""
 
     def __init__(self, grid: Grid, instances: Instances):
         grids = [grid, *instances.meshes]
-        tri_base = np.cumsum([0] + [g.triangles.count for g in grids])
+        tri_base = triangle_bases(grid, instances)
         leaf_base = np.cumsum([0] + [g.ref_count.size for g in grids])
         ref_base = np.cumsum([0] + [g.references.size for g in grids])
         self.triangle_count = int(tri_base[-1])

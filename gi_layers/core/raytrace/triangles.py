@@ -32,6 +32,7 @@ class Triangles:
     instance: np.ndarray | None = None  # (T,) int32: the instance each came from (for shading hits)
     visibility: np.ndarray | None = None  # (T,) uint32 VISIBLE_* bits of its instance; None: all rays
     uvs: np.ndarray | None = None  # (T, 3, 2) float32 corner UVs (0 for a mesh without); None: no mesh has any
+    local: np.ndarray | None = None  # (T,) int32: its index among its mesh's triangles (flattened copies)
 
     @property
     def count(self) -> int:
@@ -61,7 +62,7 @@ def flatten(scene: SceneArrays, box: tuple[np.ndarray, np.ndarray] | None = None
     transformed bounding box misses ``box`` are dropped before any triangle is touched.
     """
     offsets = scene.instance_terminator_offset
-    vertex_chunks, normal_chunks, offset_chunks, instance_chunks, uv_chunks = [], [], [], [], []
+    vertex_chunks, normal_chunks, offset_chunks, instance_chunks, uv_chunks, local_chunks = [], [], [], [], [], []
     with_uvs = any(mesh.corner_uvs is not None for mesh in scene.meshes)
     matrices = scene.instance_to_camera
     dets = determinants(scene)
@@ -95,6 +96,7 @@ def flatten(scene: SceneArrays, box: tuple[np.ndarray, np.ndarray] | None = None
                 if uvs is not None:
                     uvs[mirrored] = uvs[mirrored][:, :, [0, 2, 1]]
             owner = np.repeat(instances.astype(np.int32), mesh.triangle_count)
+            local = np.tile(np.arange(mesh.triangle_count, dtype=np.int32), instances.size)
             vertices = vertices.reshape(-1, 3, 3)
             normals = normals.reshape(-1, 3, 3)
             uvs = None if uvs is None else uvs.reshape(-1, 3, 2)
@@ -103,22 +105,25 @@ def flatten(scene: SceneArrays, box: tuple[np.ndarray, np.ndarray] | None = None
                 v0, v1, v2 = vertices[:, 0], vertices[:, 1], vertices[:, 2]
                 keep = ((np.maximum(np.maximum(v0, v1), v2) >= lo).all(axis=1)
                         & (np.minimum(np.minimum(v0, v1), v2) <= hi).all(axis=1))
-                vertices, normals, owner = vertices[keep], normals[keep], owner[keep]
+                vertices, normals, owner, local = vertices[keep], normals[keep], owner[keep], local[keep]
                 uvs = None if uvs is None else uvs[keep]
             vertex_chunks.append(vertices.astype(np.float32))
             normal_chunks.append(normals.astype(np.float32))
             instance_chunks.append(owner)
+            local_chunks.append(local)
             if uvs is not None:
                 uv_chunks.append(uvs)
             offset_chunks.append(np.full(owner.shape[0], DEFAULT_TERMINATOR_OFFSET, np.float32) if offsets is None
                                  else offsets[owner].astype(np.float32))
     if not vertex_chunks:
         empty = np.zeros((0, 3, 3), np.float32)
-        return Triangles(empty, empty.copy(), np.zeros(0, np.float32), np.zeros(0, np.int32), np.zeros(0, np.uint32))
+        return Triangles(empty, empty.copy(), np.zeros(0, np.float32), np.zeros(0, np.int32), np.zeros(0, np.uint32),
+                         local=np.zeros(0, np.int32))
     instance = np.concatenate(instance_chunks)
     visibility = None if scene.instance_visibility is None else scene.instance_visibility[instance]
     return Triangles(np.concatenate(vertex_chunks), np.concatenate(normal_chunks), np.concatenate(offset_chunks),
-                     instance, visibility, np.concatenate(uv_chunks) if uv_chunks else None)
+                     instance, visibility, np.concatenate(uv_chunks) if uv_chunks else None,
+                     np.concatenate(local_chunks))
 
 
 def triangle_uvs(mesh) -> np.ndarray:

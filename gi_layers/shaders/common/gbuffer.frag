@@ -17,6 +17,8 @@
 in vec3 v_view_position;
 in vec3 v_view_normal;
 flat in float v_winding;
+flat in int v_scene_instance;
+flat in int v_triangle;
 
 uniform bool u_orthographic;
 uniform float u_near;           // clip start
@@ -24,6 +26,7 @@ uniform float u_inv_log_range;  // 1 / log(clip end / clip start)
 
 layout(location = 0) out vec4 out_normal; // xyz: unit view-space shading normal; w: 1 = covered
 layout(location = 1) out float out_depth; // planar view depth (distance along -Z), > 0
+layout(location = 2) out uvec2 out_drawn; // the scene instance + 1, the triangle's index in its mesh
 
 void main() {
     vec3 p = v_view_position;
@@ -41,5 +44,6 @@ void main() {
     }
     out_normal = vec4(n, 1.0);
     out_depth = -p.z;
+    out_drawn = uvec2(uint(v_scene_instance) + 1u, uint(v_triangle));
     gl_FragDepth = log(max(-p.z, u_near) / u_near) * u_inv_log_range;
 }

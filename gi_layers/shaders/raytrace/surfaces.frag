@@ -1,7 +1,8 @@
 #version 410 core
-// Camera rays through pixel centres, traced through the grid: the surface each pixel
-// sees, set up as Cycles sets up a hit (raytrace/hit.glsl), written out as the four
-// surface-sample textures of raytrace/surfaces.glsl.
+// Camera rays through pixel centres: the surface each pixel sees, set up as Cycles sets
+// up a hit (raytrace/hit.glsl), written out as the four surface-sample textures of
+// raytrace/surfaces.glsl. The hit is found from what the G-buffer drew
+// (raytrace/drawn.glsl), walking the grid only where that cannot tell.
 
 #include "common/view.glsl"
 #include "common/terminator.glsl"
@@ -9,6 +10,7 @@
 #include "raytrace/surfaces.glsl"
 #include "raytrace/hit.glsl"
 #include "raytrace/camera_ray.glsl"
+#include "raytrace/drawn.glsl"
 
 
 layout(location = 0) out vec4 out_position;
@@ -22,7 +24,8 @@ void main() {
     float t; uint tri; vec2 uv;
     out_position = vec4(0.0); out_normal = vec4(0.0); out_geometric = vec4(0.0); out_lift = vec4(0.0);
     grid_ray_mask = RAY_VISIBLE_CAMERA;
-    if (!grid_trace(o, d, camera_ray_start(), u_clip.y, false, t, tri, uv)) return;
+    float tmin = camera_ray_start();
+    if (!camera_hit(o, d, tmin, u_clip.y, t, tri, uv)) return;
     bool front;
     Surface s = hit_surface(tri, grid_hit_instance, uv, d, front);
     out_position = vec4(s.p, 1.0);
