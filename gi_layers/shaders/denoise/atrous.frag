@@ -82,6 +82,8 @@ void main() {
     float lum_scale = stop_at_luminance
         ? u_sigma_luminance * sqrt(smoothed_variance(centre, c, pc.xyz, nc, footprint, size)) + 1e-6 : 1.0;
     float lc = luminance(c.rgb);
+    float inverse_lum_scale = 1.0 / lum_scale;
+    float inverse_span = 1.0 / (SIGMA_PLANE * footprint * float(u_step));  // a tap's, times |(x, y)|
 
     vec3 difference = vec3(0.0);
     float sum_w = KERNEL[0] * KERNEL[0];
@@ -97,10 +99,12 @@ void main() {
             vec4 pq = textureLod(u_surface_position, uv, 0.0);
             if (pq.w < 0.5) continue;
             vec4 s = signal_at(uv);
-            float w = KERNEL[abs(x)] * KERNEL[abs(y)]
-                    * geometry_weight(pc.xyz, nc, footprint, pq.xyz, textureLod(u_surface_normal, uv, 0.0).xyz,
-                                      length(vec2(x, y)) * float(u_step))
-                    * (stop_at_luminance ? exp(-abs(lc - luminance(s.rgb)) / lum_scale) : 1.0);
+            float offset_texels = float(u_step) * sqrt(float(x * x + y * y));
+            if (stretched(pc.xyz, pq.xyz, footprint, offset_texels)) continue;
+            float exponent = plane_exponent(pc.xyz, nc, pq.xyz, inverse_span * inversesqrt(float(x * x + y * y)))
+                           + (stop_at_luminance ? abs(lc - luminance(s.rgb)) * inverse_lum_scale : 0.0);
+            float w = KERNEL[abs(x)] * KERNEL[abs(y)] * exp(-exponent)
+                    * facing_weight(nc, textureLod(u_surface_normal, uv, 0.0).xyz);
             difference += w * (s.rgb - c.rgb);
             sum_w += w;
             sum_w2 += w * w;

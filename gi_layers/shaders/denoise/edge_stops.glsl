@@ -31,18 +31,33 @@ float footprint_at(vec3 p) {
     return u_footprint.x + u_footprint.y * abs(p.z);
 }
 
-// Weight of the surface sample (pq, nq) for the centre (pc, nc), the tap `offset`
-// texels away; footprint is the centre's.
-float geometry_weight(vec3 pc, vec3 nc, float footprint, vec3 pq, vec3 nq, float offset) {
-    vec3 d = pq - pc;
-    float span = footprint * offset;
-    if (u_stretch_limit > 0.0 && length(d) > u_stretch_limit * span + footprint) return 0.0;
-    float plane = abs(dot(d, nc)) / (SIGMA_PLANE * span);
+// The two factors of the weight of the surface sample (pq, nq) for the centre (pc, nc):
+// the plane stop's exponent, given 1 / (SIGMA_PLANE * footprint * |offset|) for the tap
+// (the centre's footprint), and the normal stop. Kept apart so that a caller with a
+// stop of its own takes one exp() of the summed exponents.
+float plane_exponent(vec3 pc, vec3 nc, vec3 pq, float inverse_span) {
+    return abs(dot(pq - pc, nc)) * inverse_span;
+}
+
+float facing_weight(vec3 nc, vec3 nq) {
     // facing^SIGMA_NORMAL by repeated squaring (128 = 2^7): pow() is exp2(log2()) and a
     // negative-base or zero argument is undefined there.
     float facing = max(dot(nc, nq), 0.0);
     for (int i = 0; i < SIGMA_NORMAL_LOG2; ++i) facing *= facing;
-    return exp(-plane) * facing;
+    return facing;
+}
+
+// A neighbour too far from the centre on the object for its offset in texels (a UV
+// island beside another in the image); never on screen (u_stretch_limit 0).
+bool stretched(vec3 pc, vec3 pq, float footprint, float offset) {
+    return u_stretch_limit > 0.0 && length(pq - pc) > u_stretch_limit * footprint * offset + footprint;
+}
+
+// Weight of the surface sample (pq, nq) for the centre (pc, nc), the tap `offset`
+// texels away; footprint is the centre's.
+float geometry_weight(vec3 pc, vec3 nc, float footprint, vec3 pq, vec3 nq, float offset) {
+    if (stretched(pc, pq, footprint, offset)) return 0.0;
+    return exp(-plane_exponent(pc, nc, pq, 1.0 / (SIGMA_PLANE * footprint * offset))) * facing_weight(nc, nq);
 }
 
 float luminance(vec3 c) {
