@@ -403,9 +403,10 @@ def test_a_traced_gbuffer_equals_the_rasterised_one(monkeypatch):
     base = field_scene(rng)
     camera = Camera(resolution=(96, 72), lens_mm=35.0, sensor_width=36.0, clip_start=0.01, clip_end=1000.0,
                     camera_to_world=np.eye(4))
-    scene = SceneArrays(camera, base.meshes, base.instance_mesh, base.instance_to_camera)
-    layers = ["depth", "normal", "ao_rt"]
-    settings = {"grid.instancing": "on", "ao_rt.samples": 4, "ao_rt.denoise": "off", "ao_distance": 1.0}
+    scene = SceneArrays(camera, base.meshes, base.instance_mesh, base.instance_to_camera, world_color=(0.6, 0.7, 0.8))
+    layers = ["depth", "normal", "ao_rt", "reflection_rt"]
+    settings = {"grid.instancing": "on", "ao_rt.samples": 4, "ao_rt.denoise": "off", "ao_distance": 1.0,
+                "reflection_rt.samples": 2, "reflection_rt.denoise": "off"}
     rasterised = render_layers(scene, layers, settings)
     assert "gbuffer" not in rasterised.report["scene"]
     monkeypatch.setattr(traced_gbuffer, "TRACED_TRIANGLES_PER_PIXEL", 1)
@@ -424,3 +425,8 @@ def test_a_traced_gbuffer_equals_the_rasterised_one(monkeypatch):
     # The AO rays leave from the traced G-buffer's own surface samples: the same rays.
     ao_differ = np.abs(traced.layers["ao_rt"] - rasterised.layers["ao_rt"])[..., 0] > 1e-4
     assert ao_differ.mean() < 0.01
+    # Mirror rays start from the camera hits each G-buffer recorded with its samples.
+    reflected = rasterised.layers["reflection_rt"]
+    assert (reflected[covered] > 0).any(axis=-1).mean() > 0.8  # the sky, and objects it lights
+    reflection_differ = np.abs(traced.layers["reflection_rt"] - reflected).max(axis=-1) > 1e-4
+    assert reflection_differ.mean() < 0.01

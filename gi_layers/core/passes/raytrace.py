@@ -156,7 +156,7 @@ class SurfacesPass(Pass):
         camera = frame.scene.camera
         size = frame.resources["gbuffer"].size
         grid = frame.resources["grid"]
-        surfaces = frame.resources["surfaces"] = SurfaceSamples.create(frame.gpu, size)
+        surfaces = frame.resources["surfaces"] = SurfaceSamples.create(frame.gpu, size, camera_hits=True)
         gbuffer = frame.resources["gbuffer"]
         drawn_tables = drawn.upload(frame.gpu, frame.scene, grid)
         gl.fullscreen(

@@ -59,8 +59,9 @@ class ReflectionSettings(RaySettings):
 
 class ReflectionRTPass(Pass):
     name = "reflection_rt"
-    # surfaces: the denoiser's guides, the surfaces the mirror rays leave from (not what
-    # they show, so reflected edges are kept by their contrast alone: raw in the presets)
+    # surfaces: the camera rays' hits, and the denoiser's guides: the surfaces the mirror
+    # rays leave from (not what they show, so reflected edges are kept by their contrast
+    # alone: raw in the presets)
     needs = ("grid", "surfaces")
     makes = ("reflection_rt",)
     layers = (REFLECTION_SPEC,)
@@ -82,7 +83,6 @@ class ReflectionRTPass(Pass):
     def run(self, frame: Frame) -> None:
         settings = self.settings(frame)
         scene = frame.scene
-        camera = scene.camera
         grid = frame.resources["grid"]
         size = frame.resources["gbuffer"].size
         with GLObjects() as scratch:
@@ -93,9 +93,8 @@ class ReflectionRTPass(Pass):
             sums = accumulate(
                 "raytrace/reflection.frag", size, settings.samples, settings.batch,
                 {**grid.textures(), "u_instance_shading": shading, "u_lights": lights, **world,
-                 "u_raster_depth": frame.resources["gbuffer"].depth},
+                 "u_camera_hits": frame.resources["surfaces"].hits},
                 {**grid.uniforms(), **camera_uniforms(frame, size), **light_uniforms, **world_uniforms,
-                 "u_clip": (float(camera.clip_start), float(camera.clip_end)),
                  "u_max_depth": settings.max_depth, "u_seed": settings.seed & 0xFFFFFFFF},
             )
         counted = sums[..., 3:4]

@@ -69,8 +69,8 @@ def trace_gbuffer(frame: Frame, gbuffer: GBuffer) -> None:
     textures = frame.resources["scene_grid"] = frame.gpu.own(
         GridTextures.upload(grid, with_normals=True, instances=instances))
     camera = frame.scene.camera
-    surfaces = frame.resources["traced_surfaces"] = SurfaceSamples.create(frame.gpu, gbuffer.size)
-    both = frame.gpu.framebuffer([gbuffer.normal, gbuffer.depth, *surfaces.textures.values()])
+    surfaces = frame.resources["traced_surfaces"] = SurfaceSamples.create(frame.gpu, gbuffer.size, camera_hits=True)
+    both = frame.gpu.framebuffer([gbuffer.normal, gbuffer.depth, *surfaces.textures.values(), surfaces.hits])
     gl.fullscreen("raytrace/gbuffer.frag", both, textures.textures(),
                   {**textures.uniforms(), **camera_uniforms(frame, gbuffer.size),
                    "u_clip": (float(camera.clip_start), float(camera.clip_end))})

@@ -24,17 +24,25 @@ SURFACE_TEXTURES = ("u_surface_position", "u_surface_normal", "u_surface_geometr
 class SurfaceSamples:
     """Surface samples on the GPU (``raytrace/surfaces.glsl``): ``textures`` by sampler
     name (``SURFACE_TEXTURES``), as the shaders that start rays from them bind them, and
-    ``fbo``, the framebuffer a shader writes them through."""
+    ``fbo``, the framebuffer a shader writes them through. Samples of camera rays also
+    keep ``hits`` (RGBA32UI, the fbo's last attachment): the hit each one is (triangle,
+    instance, barycentrics' float bits; NO_TRIANGLE where none), so that passes shading
+    the camera's hits read them rather than trace the camera rays again
+    (``raytrace/camera_ray.glsl``, ``recorded_camera_hit``)."""
 
     textures: dict
     fbo: object
     size: tuple[int, int]
+    hits: object | None = None
 
     @classmethod
-    def create(cls, owner: GLObjects, size: tuple[int, int]) -> SurfaceSamples:
-        """Empty RGBA32F surface samples of ``size``, ``owner``'s to release."""
+    def create(cls, owner: GLObjects, size: tuple[int, int], camera_hits: bool = False) -> SurfaceSamples:
+        """Empty RGBA32F surface samples of ``size``, ``owner``'s to release, with
+        ``hits`` when ``camera_hits``."""
         textures = {name: owner.texture(size, 4) for name in SURFACE_TEXTURES}
-        return cls(textures, owner.framebuffer(list(textures.values())), size)
+        hits = owner.texture(size, 4, dtype="u4") if camera_hits else None
+        attachments = list(textures.values()) + ([hits] if hits is not None else [])
+        return cls(textures, owner.framebuffer(attachments), size, hits)
 
     def covered(self) -> np.ndarray:
         """(H, W) bool, GL row order: the texels that hold a surface (position.w = 1)."""

@@ -4,6 +4,7 @@
 
 uniform vec2 u_clip;  // clip start and end, planar distances
 uniform sampler2D u_raster_depth;  // the G-buffer's planar depth, 0 where it drew nothing
+uniform usampler2D u_camera_hits;  // the camera surface samples' hits (raytrace/ao.py SurfaceSamples)
 
 #define RASTER_DEPTH_MARGIN 1.0e-3
 
@@ -21,4 +22,13 @@ void camera_ray(out vec3 o, out vec3 d) {
 float camera_ray_start() {
     float raster = texelFetch(u_raster_depth, ivec2(gl_FragCoord.xy), 0).r;
     return raster > 0.0 ? max(u_clip.x, raster * (1.0 - RASTER_DEPTH_MARGIN)) : u_clip.x;
+}
+
+// This pixel's camera hit as the surface samples recorded it: triangle, instance
+// (NO_INSTANCE: a flattened one) and barycentrics, as grid_trace reports a hit; false
+// where the camera ray hit nothing.
+bool recorded_camera_hit(out uint tri, out uint instance, out vec2 uv) {
+    uvec4 hit = texelFetch(u_camera_hits, ivec2(gl_FragCoord.xy), 0);
+    tri = hit.x; instance = hit.y; uv = uintBitsToFloat(hit.zw);
+    return tri != NO_TRIANGLE;
 }

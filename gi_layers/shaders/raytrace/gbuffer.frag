@@ -18,12 +18,14 @@ layout(location = 2) out vec4 out_position;
 layout(location = 3) out vec4 out_surface_normal;
 layout(location = 4) out vec4 out_geometric;
 layout(location = 5) out vec4 out_lift;
+layout(location = 6) out uvec4 out_hit;  // triangle, instance, uv bits (recorded_camera_hit)
 
 void main() {
     vec3 o, d;
     camera_ray(o, d);
     out_normal = vec4(0.0); out_depth = 0.0;
     out_position = vec4(0.0); out_surface_normal = vec4(0.0); out_geometric = vec4(0.0); out_lift = vec4(0.0);
+    out_hit = uvec4(NO_TRIANGLE, NO_INSTANCE, 0u, 0u);
     grid_ray_mask = RAY_VISIBLE_CAMERA;
     float t; uint tri; vec2 uv;
     if (!grid_trace(o, d, u_clip.x, u_clip.y, false, t, tri, uv)) return;
@@ -35,4 +37,5 @@ void main() {
     out_surface_normal = vec4(s.n, s.offset_cutoff);
     out_geometric = vec4(s.ng, s.magnitude);
     out_lift = vec4(s.lift, 0.0);
+    out_hit = uvec4(tri, grid_hit_instance, floatBitsToUint(uv));
 }

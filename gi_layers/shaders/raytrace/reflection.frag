@@ -1,6 +1,7 @@
 #version 410 core
 // One batch of reflection_rt: the colour a perfect mirror would show at each pixel
-// (gi_layers/core/passes/reflections.py defines it). Per sample: the camera ray's hit; a
+// (gi_layers/core/passes/reflections.py defines it). Per sample: the camera ray's hit
+// (as the surface samples recorded it, raytrace/camera_ray.glsl); a
 // glass-like hit (its shading's w = its IOR) reflects or refracts by Fresnel, any other
 // first hit reflects as a perfect mirror about the shading normal; the path follows
 // glass interfaces up to u_max_depth and ends where it escapes (the world's colour) or
@@ -78,13 +79,12 @@ void main() {
     vec4 sum = texelFetch(u_previous, texel, 0);
     vec3 o0, d0;
     camera_ray(o0, d0);
-    float t0; uint tri0; vec2 uv0;
-    grid_ray_mask = RAY_VISIBLE_CAMERA;
-    if (!grid_trace(o0, d0, camera_ray_start(), u_clip.y, false, t0, tri0, uv0)) { out_sum = sum; return; }
+    uint tri0, instance0; vec2 uv0;
+    if (!recorded_camera_hit(tri0, instance0, uv0)) { out_sum = sum; return; }
     vec3 dir0 = normalize(d0);
     bool front0;
-    uint owner0 = scene_instance(tri0, grid_hit_instance);
-    Surface first = hit_surface(tri0, grid_hit_instance, uv0, dir0, front0);
+    uint owner0 = scene_instance(tri0, instance0);
+    Surface first = hit_surface(tri0, instance0, uv0, dir0, front0);
     for (int i = 0; i < u_samples; i++) {
         int k = u_first_sample + i;
         Surface s = first;

@@ -17,12 +17,14 @@ layout(location = 0) out vec4 out_position;
 layout(location = 1) out vec4 out_normal;
 layout(location = 2) out vec4 out_geometric;
 layout(location = 3) out vec4 out_lift;
+layout(location = 4) out uvec4 out_hit;  // triangle, instance, uv bits (recorded_camera_hit)
 
 void main() {
     vec3 o, d;
     camera_ray(o, d);
     float t; uint tri; vec2 uv;
     out_position = vec4(0.0); out_normal = vec4(0.0); out_geometric = vec4(0.0); out_lift = vec4(0.0);
+    out_hit = uvec4(NO_TRIANGLE, NO_INSTANCE, 0u, 0u);
     grid_ray_mask = RAY_VISIBLE_CAMERA;
     float tmin = camera_ray_start();
     if (!camera_hit(o, d, tmin, u_clip.y, t, tri, uv)) return;
@@ -32,4 +34,5 @@ void main() {
     out_normal = vec4(s.n, s.offset_cutoff);
     out_geometric = vec4(s.ng, s.magnitude);
     out_lift = vec4(s.lift, 0.0);
+    out_hit = uvec4(tri, grid_hit_instance, floatBitsToUint(uv));
 }
