@@ -37,7 +37,11 @@ def floor_mesh(half: float = 60.0, quads: int = 30, y: float = -3.0137):
     return mesh_of("floor", tris, np.tile([0.0, 1.0, 0.0], (len(tris) * 3, 1)))
 
 
-def scene_of(offset: float) -> SceneArrays:
+ORTHO = dataclasses.replace(CAMERA, projection="ORTHO", ortho_scale=14.0)
+BORDER = dataclasses.replace(CAMERA, border=(0.15, 0.1, 0.8, 0.75))
+
+
+def scene_of(offset: float, camera: Camera = CAMERA) -> SceneArrays:
     """Spheres placed 20 times (a third mirrored), a floor placed twice (side by side,
     flattened), and a sphere hidden from the camera in front of the others (it still
     casts AO)."""
@@ -52,7 +56,7 @@ def scene_of(offset: float) -> SceneArrays:
     matrices[:, :3, 3] += offset
     visibility = np.full(matrices.shape[0], VISIBLE_ALL, np.uint32)
     visibility[-1] = VISIBLE_SHADOW
-    scene = SceneArrays(CAMERA, [sphere, floor_mesh()], np.array([0] * 20 + [1, 1] + [0]), matrices,
+    scene = SceneArrays(camera, [sphere, floor_mesh()], np.array([0] * 20 + [1, 1] + [0]), matrices,
                         instance_visibility=visibility, ao_distance=1.0)
     # Camera-relative: the camera sits at the offset, looking down -z.
     scene.instance_to_camera[:, :3, 3] -= offset
@@ -60,24 +64,17 @@ def scene_of(offset: float) -> SceneArrays:
 
 
 def camera_rays(camera: Camera):
-    """Pixel-centre camera rays in GL row order (row 0 at the bottom), as
-    ``raytrace/camera_ray.glsl`` shoots them: t is planar depth."""
-    w, h = camera.resolution
+    """Pixel-centre camera rays of the rendered window in GL row order (row 0 at the
+    bottom), as ``raytrace/camera_ray.glsl`` shoots them: t is planar depth."""
+    window = camera.window()
+    w, h = window.width, window.height
     left, right, bottom, top = camera.window_viewplane()
     x = left + (right - left) * (np.arange(w) + 0.5) / w
     y = bottom + (top - bottom) * (np.arange(h) + 0.5) / h
-    d = np.stack(np.broadcast_arrays(x[None, :], y[:, None], -1.0), axis=-1).reshape(-1, 3)
-    return np.zeros_like(d), d
-
-
-def scene_instance_of(hits, grid) -> np.ndarray:
-    """The scene instance each hit lies on; -1 for none."""
-    out = np.full(hits.triangle.shape, -1, np.int64)
-    flat = hits.hit & (hits.instance == NO_INSTANCE)
-    out[flat] = grid.grid.triangles.instance[hits.triangle[flat]]
-    kept = hits.hit & (hits.instance != NO_INSTANCE)
-    out[kept] = grid.instances.scene_index[hits.instance[kept]]
-    return out
+    plane = np.stack(np.broadcast_arrays(x[None, :], y[:, None], -1.0), axis=-1).reshape(-1, 3)
+    if camera.projection == "ORTHO":
+        return plane * [1.0, 1.0, 0.0], np.tile([0.0, 0.0, -1.0], (plane.shape[0], 1))
+    return np.zeros_like(plane), plane
 
 
 def captured_surfaces(monkeypatch, scene, instancing: str, walk: bool = True) -> dict:
@@ -105,7 +102,8 @@ def captured_surfaces(monkeypatch, scene, instancing: str, walk: bool = True) ->
         seen["walked"] = trace_rays(grid, o, d, frame.scene.camera.clip_start, frame.scene.camera.clip_end,
                                     visibility=VISIBLE_CAMERA, width=w)
         seen["statistics"] = {**grid.grid.statistics(), **grid.instances.statistics()}
-        seen["owner"] = scene_instance_of(seen["walked"], grid)
+        hits = frame.resources["surfaces"].hits
+        seen["hits"] = np.frombuffer(hits.read(), np.uint32).reshape(-1, 4)
 
     monkeypatch.setattr(raytrace_passes.SurfacesPass, "run", keeping)
     render_layers(scene, ["ao_rt"], {"grid.instancing": instancing, "ao_rt.samples": 1, "ao_rt.denoise": "off"})
@@ -145,18 +143,18 @@ def test_the_drawn_triangle_is_the_one_the_grid_walk_hits(monkeypatch, instancin
     # within rounding of an edge: a few pixels in a thousand.
     same = (tri == walked.triangle) & (instance == walked.instance)
     assert (same | ~hit).mean() > 0.995 and (drawn_here == hit).mean() > 0.995
-    # The sphere hidden from the camera lies in front of others: in the grid, neither
-    # drawn nor hit by camera rays.
-    assert not (seen["owner"][hit] == 22).any()
+    # The sphere hidden from the camera lies in front of others: it is not drawn.
     assert not (seen["drawn"].reshape(-1, 2)[:, 0] == 23).any()
 
 
+@pytest.mark.parametrize("camera", [CAMERA, ORTHO, BORDER], ids=["perspective", "orthographic", "border"])
 @pytest.mark.parametrize("instancing", ["on", "off"])
 @pytest.mark.parametrize("walk", [True, False])
-def test_surface_samples_from_the_drawn_triangles_are_the_walked_ones(monkeypatch, instancing, walk):
+def test_surface_samples_from_the_drawn_triangles_are_the_walked_ones(monkeypatch, instancing, walk, camera):
     # With the grid to walk where the drawn triangle cannot tell, every pixel finds what
     # the walk finds; with nothing to walk, all but the few pixels at edges still do.
-    seen = captured_surfaces(monkeypatch, scene_of(0.0), instancing, walk)
+    # The samples record the hit they are (what reflection_rt shades) as the walk names it.
+    seen = captured_surfaces(monkeypatch, scene_of(0.0, camera), instancing, walk)
     walked = seen["walked"]
     position = seen["position"].reshape(-1, 4)
     covered = position[:, 3] > 0.5
@@ -165,7 +163,23 @@ def test_surface_samples_from_the_drawn_triangles_are_the_walked_ones(monkeypatc
     else:
         assert not (covered & ~walked.hit).any() and (covered == walked.hit).mean() > 0.995
     both = covered & walked.hit
-    o, d = camera_rays(CAMERA)
+    o, d = camera_rays(camera)
     # The sample is the barycentric point on the triangle, the walk's t the distance
     # along the ray: the same point to float32 rounding of the scene's size.
-    np.testing.assert_allclose(position[both, :3], d[both] * walked.t[both, None], rtol=0, atol=2e-5 * 120)
+    np.testing.assert_allclose(position[both, :3], o[both] + d[both] * walked.t[both, None], rtol=0, atol=2e-5 * 120)
+    hits = seen["hits"]
+    assert (hits[~covered, 0] == NO_TRIANGLE).all()
+    same = (hits[:, 0] == walked.triangle) & (hits[:, 1] == walked.instance)
+    assert same[both].mean() > 0.995
+
+
+def test_a_mesh_beyond_the_gpus_textures_is_refused_in_one_line(monkeypatch):
+    # Face corners and vertices go to row-major textures: one row of a texel each, a
+    # 60,000-corner floor needs more rows than any GPU's textures have.
+    from gi_layers.core.errors import GILayersError
+    from gi_layers.core.passes import mesh_uploads
+
+    monkeypatch.setattr(mesh_uploads, "ROW_MAJOR_TEXTURE_WIDTH", 1)
+    scene = SceneArrays(CAMERA, [floor_mesh(quads=100)], np.array([0]), np.eye(4)[None])
+    with pytest.raises(GILayersError, match="more than this GPU's textures hold"):
+        render_layers(scene, ["depth"])

@@ -79,13 +79,14 @@ class GBuffer:
     drawn: object | None = None
 
     @classmethod
-    def create(cls, owner: GLObjects, size: tuple[int, int], zbuffer=None, window: PixelWindow | None = None) -> GBuffer:
+    def create(cls, owner: GLObjects, size: tuple[int, int], zbuffer=None, window: PixelWindow | None = None,
+               record_triangles: bool = False) -> GBuffer:
         """Empty attachments, owned by ``owner``; ``zbuffer`` a depth attachment for
-        rasterising, which adds ``drawn`` (a downsampled G-buffer, drawn full-screen,
-        needs neither)."""
+        rasterising (a downsampled G-buffer, drawn full-screen, needs none);
+        ``record_triangles`` adds ``drawn``."""
         normal, depth = owner.texture(size, 4), owner.texture(size, 1)
-        if zbuffer is None:
-            return cls(normal, depth, owner.framebuffer([normal, depth]), size, window)
+        if not record_triangles:
+            return cls(normal, depth, owner.framebuffer([normal, depth], zbuffer), size, window)
         drawn = owner.texture(size, 2, dtype="u4")
         return cls(normal, depth, owner.framebuffer([normal, depth, drawn], zbuffer), size, window, drawn)
 
@@ -115,23 +116,24 @@ class GBufferPass(Pass):
 
         if traced_gbuffer.trace_if_worth_it(frame, size):
             return
-        drawn = []
+        uploads = []
         try:
-            frame.resources["gbuffer"] = rasterise(frame, window, drawn)
+            frame.resources["gbuffer"] = rasterise(frame, window, uploads, record_triangles=True)
         finally:
-            frame.notes["meshes_uploaded"], frame.notes["meshes_reused"] = UPLOADS.keep_only(drawn)
+            frame.notes["meshes_uploaded"], frame.notes["meshes_reused"] = UPLOADS.keep_only(uploads)
 
 
-def rasterise(frame: Frame, window: PixelWindow, drawn: list) -> GBuffer:
+def rasterise(frame: Frame, window: PixelWindow, uploads: list, record_triangles: bool = False) -> GBuffer:
     """The scene's G-buffer over ``window`` (any rectangle of the frame's pixel grid,
-    also one reaching beyond the frame), its meshes' uploads appended to ``drawn``."""
+    also one reaching beyond the frame), its meshes' uploads appended to ``uploads``;
+    with ``drawn`` when ``record_triangles`` (the frame's own, for camera rays)."""
     ctx = gl.context()
     scene = frame.scene
     camera = scene.camera
     size = (window.width, window.height)
     zbuffer = frame.gpu.own(ctx.depth_texture(size))
     own_window = None if window == camera.window() else window
-    gbuffer = GBuffer.create(frame.gpu, size, zbuffer, own_window)
+    gbuffer = GBuffer.create(frame.gpu, size, zbuffer, own_window, record_triangles)
 
     prog = gl.program("common/gbuffer.vert", "common/gbuffer.frag")
     prog["u_projection"].write(camera.projection_matrix(window).T.astype("f4").tobytes())
@@ -158,7 +160,7 @@ def rasterise(frame: Frame, window: PixelWindow, drawn: list) -> GBuffer:
             if mesh.triangle_count == 0 or not chosen.any():
                 continue
             upload = UPLOADS.get(ctx, mesh)
-            drawn.append(upload)
+            uploads.append(upload)
             _draw(ctx, prog, upload, records[chosen])
     finally:
         ctx.disable(ctx.DEPTH_TEST)

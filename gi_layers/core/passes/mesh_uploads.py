@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import gl
+from ..errors import GILayersError
 from ..scene import same_arrays
 
 
@@ -17,6 +18,7 @@ class MeshUpload:
 
     def __init__(self, ctx, mesh):
         self.source = mesh.arrays
+        check_fits(mesh.name, max(mesh.vertex_positions.shape[0], mesh.corner_vertices.shape[0]))
         self.positions = row_major_texture(mesh.vertex_positions, 3)
         self.corner_vertices = row_major_texture(mesh.corner_vertices.reshape(-1, 1), 1, "i4")
         self.corner_normals = row_major_texture(mesh.corner_normals, 3)
@@ -74,7 +76,16 @@ class MeshUploads:
 UPLOADS = MeshUploads()
 
 
-ROW_MAJOR_TEXTURE_WIDTH = 4096  # texels per row; 16384 rows reach 67M vertices or corners
+ROW_MAJOR_TEXTURE_WIDTH = 16384  # texels per row: GL 4.1's least texture size, so 268M items fit
+
+
+def check_fits(mesh_name: str, items: int) -> None:
+    """One clear line, before anything is uploaded, for a mesh whose vertices or face
+    corners are more than a row-major texture of this GPU holds."""
+    most = ROW_MAJOR_TEXTURE_WIDTH * gl.context().info["GL_MAX_TEXTURE_SIZE"]
+    if items > most:
+        raise GILayersError(f"mesh {mesh_name!r} has {items:,} vertices or face corners, more than this GPU's "
+                            f"textures hold ({most:,}): simplify it or split it into several objects")
 
 
 def row_major_texture(values: np.ndarray, components: int, dtype: str = "f4"):

@@ -158,7 +158,9 @@ class SurfacesPass(Pass):
         grid = frame.resources["grid"]
         surfaces = frame.resources["surfaces"] = SurfaceSamples.create(frame.gpu, size, camera_hits=True)
         gbuffer = frame.resources["gbuffer"]
-        drawn_tables = drawn.upload(frame.gpu, frame.scene, grid)
+        drawn_tables, all_named = drawn.upload(frame.gpu, frame.scene, grid)
+        if not all_named:
+            frame.notes["surfaces"] = "flattened copies' camera rays walk the grid (their drawn-triangle table is too large)"
         gl.fullscreen(
             "raytrace/surfaces.frag", surfaces.fbo,
             {**grid.textures(), "u_raster_depth": gbuffer.depth, "u_drawn": gbuffer.drawn, **drawn_tables},

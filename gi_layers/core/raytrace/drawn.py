@@ -23,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import gl
+from ..errors import GILayersError
 from ..gl_objects import GLObjects
 from ..gpu_layout import DRAWN_ROW_BITS, NO_INSTANCE, NO_TRIANGLE
 from ..scene import SceneArrays
@@ -53,8 +54,19 @@ def tables(scene: SceneArrays, grid: GridTextures) -> tuple[np.ndarray, np.ndarr
     return per_instance, entries
 
 
-def upload(owner: GLObjects, scene: SceneArrays, grid: GridTextures) -> dict:
-    """The tables as the textures ``raytrace/drawn.glsl`` reads, ``owner``'s to release."""
+def upload(owner: GLObjects, scene: SceneArrays, grid: GridTextures) -> tuple[dict, bool]:
+    """The tables as the textures ``raytrace/drawn.glsl`` reads, ``owner``'s to release,
+    and whether they name every drawn triangle: where the flattened copies' table is too
+    large for this GPU's textures, they name the instanced ones only, and the camera
+    rays of flattened copies walk the grid (slower, the same hits)."""
     per_instance, entries = tables(scene, grid)
-    return {"u_drawn_instances": owner.own(gl.row_texture(per_instance[:, None, :], DRAWN_ROW_BITS, "u4")),
-            "u_drawn_triangles": owner.own(gl.row_texture(entries[:, None, None], DRAWN_ROW_BITS, "u4"))}
+    limit = gl.context().info["GL_MAX_TEXTURE_SIZE"]
+    if gl.rows_for(per_instance.shape[0], DRAWN_ROW_BITS) > limit:
+        raise GILayersError(f"{per_instance.shape[0]:,} instances are more than this GPU's textures hold")
+    fits = gl.rows_for(entries.size, DRAWN_ROW_BITS) <= limit
+    if not fits:
+        per_instance[per_instance[:, 0] == NO_INSTANCE, 1] = NO_TRIANGLE
+        entries = np.full(1, NO_TRIANGLE, np.uint32)
+    textures = {"u_drawn_instances": owner.own(gl.row_texture(per_instance[:, None, :], DRAWN_ROW_BITS, "u4")),
+                "u_drawn_triangles": owner.own(gl.row_texture(entries[:, None, None], DRAWN_ROW_BITS, "u4"))}
+    return textures, fits

@@ -4,7 +4,10 @@
 // exactly where its centre lies inside a triangle, which is where the ray hits it, so
 // the two disagree only within rounding of an edge: the grid is walked where the test
 // misses the drawn triangle, and at empty pixels beside a drawn one (past a silhouette);
-// an empty pixel with nothing drawn around it has nothing to hit. Needs raytrace/grid.glsl.
+// an empty pixel with nothing drawn around it has nothing to hit. Where the drawn
+// triangle is hit, the hit stands: a nearer one within rounding (a pixel centre on a
+// foreground edge, surfaces nearer each other than the depth test resolves) is the
+// rasteriser's call, as in the G-buffer's own layers. Needs raytrace/grid.glsl.
 
 uniform usampler2D u_drawn;            // G-buffer: (scene instance + 1, index in its mesh), 0 where none
 uniform usampler2D u_drawn_instances;  // per scene instance: (grid instance or NO_INSTANCE, first entry)
@@ -34,6 +37,7 @@ bool hit_drawn(ivec2 pixel, vec3 o, vec3 d, float tmin, float tmax, out float t,
     uint instance;
     if (!drawn_triangle(pixel, tri, instance)) return false;
     grid_hit_instance = instance;
+    // No visibility test: the G-buffer draws only what the camera sees.
     if (instance == NO_INSTANCE) return intersect_triangle(o, ray_shear(d), tri, tmin, tmax, t, uv);
     vec3 mo, md;
     to_object_space(instance, o, d, mo, md);
