@@ -116,7 +116,7 @@ class DiffusePass(Pass):
     """Unbiased with ``denoise=off`` against Cycles' passes (``tests/test_diffuse.py``)."""
 
     name = "diffuse"
-    # surfaces: the denoiser's guides (the camera rays' hits)
+    # surfaces: the camera rays' hits, and the denoiser's guides
     needs = ("grid", "surfaces")
     makes = tuple(spec.name for spec in DIFFUSE_SPECS)
     layers = DIFFUSE_SPECS
@@ -188,9 +188,8 @@ def trace_paths(frame: Frame, samples: int, batch: int, seed: int, bounces: int)
     """``samples`` paths per pixel of the frame's G-buffer with ``bounces`` diffuse
     vertices after the first hit (0: direct light only), with the scene's clamps and
     roulette. When nothing emits (no light, no emitter diffuse rays see, a black world)
-    every light pass is 0: only the camera rays run, for the colour."""
+    every light pass is 0: only the camera hits are shaded, for the colour."""
     scene = frame.scene
-    camera = scene.camera
     grid = frame.resources["grid"]
     size = frame.resources["gbuffer"].size
     paths = scene.light_paths
@@ -208,10 +207,9 @@ def trace_paths(frame: Frame, samples: int, batch: int, seed: int, bounces: int)
         sums = accumulate(
             "raytrace/diffuse.frag", size, samples if lit else 1, batch,
             {**grid.textures(), "u_instance_shading": shading, "u_lights": lights, "u_emitters": emitter_rows,
-             **world},
+             **world, "u_camera_hits": frame.resources["surfaces"].hits},
             {**grid.uniforms(), **camera_uniforms(frame, size), **light_uniforms, **emitter_uniforms,
-             **world_uniforms, "u_clip": (float(camera.clip_start), float(camera.clip_end)),
-             "u_bounces": bounces if lit else -1,
+             **world_uniforms, "u_bounces": bounces if lit else -1,
              "u_clamp_direct": float(paths.clamp_direct), "u_clamp_indirect": float(paths.clamp_indirect),
              "u_roulette_from": paths.roulette_from,
              "u_seed": seed & 0xFFFFFFFF},

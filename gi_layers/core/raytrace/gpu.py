@@ -29,8 +29,7 @@ from .staged import trace_staged
 class GridTextures:
     grid: Grid
     cells: object
-    leaf_lo: object
-    leaf_size: object
+    leaf_boxes: object
     leaves: object
     refs: object
     vertices: object
@@ -58,21 +57,18 @@ class GridTextures:
         tri_rows = gl.rows_for(triangles, TRI_ROW_BITS)
         ref_rows = gl.rows_for(packed.references.size, REF_ROW_BITS)
         leaf_rows = gl.rows_for(packed.leaves.shape[0], LEAF_ROW_BITS)
-        if max(tri_rows, ref_rows, leaf_rows) > limit or max(grid.dims) > limit_3d:
+        nz, ny, nx = grid.leaf_first.shape
+        if max(tri_rows, ref_rows, leaf_rows) > limit or max(2 * nx, ny, nz) > limit_3d:
             raise GILayersError(
                 f"the scene is too large for this GPU's textures ({triangles:,} triangles, "
                 f"{packed.references.size:,} grid references, {packed.leaves.shape[0]:,} leaf cells; limit {limit} "
                 f"rows of {1 << TRI_ROW_BITS} triangles): lower grid.density or simplify the scene"
             )
-        nz, ny, nx = grid.leaf_first.shape
         cells = gl.data_texture((nx, ny, nz), 4, top_cells(grid).tobytes(), "u4")
-
-        def top_vectors(values: np.ndarray):
-            data = np.zeros((nz, ny, nx, 4), np.float32)
-            data[..., :3] = values
-            return gl.data_texture((nx, ny, nz), 4, data.tobytes())
-
-        leaf_lo, leaf_size = top_vectors(grid.leaf_lo), top_vectors(grid.leaf_size)
+        # Per top cell two texels side by side in x: its leaf grid's corner, its leaf cell size.
+        boxes = np.zeros((nz, ny, nx, 2, 4), np.float32)
+        boxes[..., 0, :3], boxes[..., 1, :3] = grid.leaf_lo, grid.leaf_size
+        leaf_boxes = gl.data_texture((2 * nx, ny, nz), 4, boxes.tobytes())
         leaves = gl.row_texture(packed.leaves[:, None, :], LEAF_ROW_BITS, "u4")
         refs = gl.row_texture(packed.references[:, None, None], REF_ROW_BITS, "u4")
         vertices = gl.row_texture(packed.vertex_texels(), TRI_ROW_BITS, "f4")
@@ -80,11 +76,10 @@ class GridTextures:
         records = gl.row_texture(instance_records(instances), INSTANCE_ROW_BITS, "u4")
         headers = gl.row_texture(packed.mesh_headers, MESH_ROW_BITS, "u4")
         mesh_cells = gl.row_texture(packed.mesh_cells, MESH_ROW_BITS, "u4")
-        return cls(grid, cells, leaf_lo, leaf_size, leaves, refs, vertices, normals, records, headers, mesh_cells,
-                   instances)
+        return cls(grid, cells, leaf_boxes, leaves, refs, vertices, normals, records, headers, mesh_cells, instances)
 
     def textures(self) -> dict:
-        named = {"u_grid_cells": self.cells, "u_grid_leaf_lo": self.leaf_lo, "u_grid_leaf_size": self.leaf_size,
+        named = {"u_grid_cells": self.cells, "u_grid_leaf_boxes": self.leaf_boxes,
                  "u_grid_leaves": self.leaves, "u_grid_refs": self.refs, "u_tri_vertices": self.vertices,
                  "u_instances": self.instance_records, "u_meshes": self.mesh_headers,
                  "u_mesh_cells": self.mesh_cells}
@@ -101,7 +96,7 @@ class GridTextures:
         }
 
     def release(self) -> None:
-        for tex in (self.cells, self.leaf_lo, self.leaf_size, self.leaves, self.refs, self.vertices, self.normals,
+        for tex in (self.cells, self.leaf_boxes, self.leaves, self.refs, self.vertices, self.normals,
                     self.instance_records, self.mesh_headers, self.mesh_cells):
             if tex is not None:
                 tex.release()

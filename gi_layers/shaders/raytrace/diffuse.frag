@@ -4,7 +4,8 @@
 // passes: the light the first surface's diffuse BSDF reflects, divided by its colour.
 //
 // The rendering equation's Monte Carlo estimate along one path per sample (Kajiya 1986):
-// from the camera ray's hit x0 the path takes cosine-distributed bounces, so a
+// from the camera ray's hit x0 (as the surface samples recorded it,
+// raytrace/camera_ray.glsl) the path takes cosine-distributed bounces, so a
 // Lambertian vertex of albedo a multiplies the throughput by f cos / pdf = a. At each
 // vertex x_k (k = 0 .. u_bounces) every light gets one shadowed irradiance sample E
 // (next-event estimation, raytrace/lights.glsl), and so do the emitting triangles
@@ -112,15 +113,11 @@ void main() {
     out_direct = direct_sum; out_indirect = indirect_sum; out_colour = vec4(0.0);
     vec3 o0, d0;
     camera_ray(o0, d0);
-    float t0; uint tri0; vec2 uv0;
-    grid_ray_mask = RAY_VISIBLE_CAMERA;
-    // From the clip start, not the G-buffer's depth (camera_ray_start): one sampler
-    // fewer keeps this program within the 16 a fragment shader is sure to have, and
-    // the camera ray is one in tens of rays a path takes per pixel and batch.
-    if (!grid_trace(o0, d0, u_clip.x, u_clip.y, false, t0, tri0, uv0)) return;
+    uint tri0, instance0; vec2 uv0;
+    if (!recorded_camera_hit(tri0, instance0, uv0)) return;
     bool front;
-    uint owner0 = scene_instance(tri0, grid_hit_instance);
-    Surface first = hit_surface(tri0, grid_hit_instance, uv0, normalize(d0), front);
+    uint owner0 = scene_instance(tri0, instance0);
+    Surface first = hit_surface(tri0, instance0, uv0, normalize(d0), front);
     vec4 shading0 = surface_albedo(owner0, tri0, uv0);  // the colour at the hit's UV where an image gives it
     vec3 colour0 = shading0.w > 0.0 ? vec3(0.0) : shading0.rgb;  // glass has no diffuse colour
     direct_sum.w += float(u_samples);

@@ -4,8 +4,8 @@
 //   u_grid_cells     usampler3D RGBA32UI: per top cell (first leaf, leaf cells per axis
 //                    packed x | y << 10 | z << 20 or 0 without a leaf grid, first and
 //                    count of its large triangles' references)
-//   u_grid_leaf_lo   sampler3D RGBA32F: per top cell, the corner of its leaf grid
-//   u_grid_leaf_size sampler3D RGBA32F: per top cell, its leaf cell size
+//   u_grid_leaf_boxes sampler3D RGBA32F: per top cell (x, y, z), the corner of its leaf
+//                    grid at (2x, y, z) and its leaf cell size at (2x + 1, y, z)
 //   u_grid_leaves    usampler2D RG32UI: per leaf (first reference, reference count),
 //                    row-major, GRID_LEAF_ROW_BITS bits of leaf index per row
 //   u_grid_refs      usampler2D R32UI:  triangle indices grouped by leaf, then each
@@ -35,8 +35,7 @@
 // into the instance's object space and walks the mesh's own two-level grid there.
 
 uniform usampler3D u_grid_cells;
-uniform sampler3D u_grid_leaf_lo;
-uniform sampler3D u_grid_leaf_size;
+uniform sampler3D u_grid_leaf_boxes;
 uniform usampler2D u_grid_leaves;
 uniform usampler2D u_grid_refs;
 uniform sampler2D u_tri_vertices;
@@ -409,8 +408,9 @@ bool grid_intersect_cell(vec3 o, vec3 d, RayShear r, float tmin, bool any_hit, G
     if (intersect_large_list(o, d, r, tmin, any_hit, top.z, top.w, g, min(top_exit, g.t_end),
                              best_t, best_tri, best_uv)) return true;
     if (top.y != 0u) {
-        vec3 leaf_lo = texelFetch(u_grid_leaf_lo, g.cell, 0).xyz;
-        vec3 leaf_cell = texelFetch(u_grid_leaf_size, g.cell, 0).xyz;
+        ivec3 box = ivec3(2 * g.cell.x, g.cell.yz);
+        vec3 leaf_lo = texelFetch(u_grid_leaf_boxes, box, 0).xyz;
+        vec3 leaf_cell = texelFetch(u_grid_leaf_boxes, box + ivec3(1, 0, 0), 0).xyz;
         if (walk_leaves(o, d, r, tmin, any_hit, top, leaf_lo, leaf_cell, top_exit, g.t_end, NO_INSTANCE,
                         best_t, best_tri, best_uv)) return true;
     }
